@@ -1,0 +1,249 @@
+"""Experiment configuration: one frozen dataclass per stage, typed overrides, JSON, stage hashes.
+
+Units: metres, seconds, radians unless a field name says otherwise.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import json
+import typing
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
+from typing import Literal
+
+
+class ConfigError(ValueError):
+    """A bad override, key or value; CLIs turn it into exit code 2."""
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    name: str = "cube_stacking"
+    num_demos: int = 100              # successful expert demonstrations to record
+    demo_seed_offset: int = 0         # demo episode i uses seed demo_seed_offset + i
+    image_size: int = 128             # ego (and external) camera H = W in pixels
+    record_every: int = 2             # record one frame every this many control steps
+    max_steps: int = 500              # episode cap in control steps
+    keypose_timeout: int = 40         # control steps before a keypose counts as reached anyway
+
+
+@dataclass(frozen=True)
+class ReconstructionConfig:
+    voxel_size: float = 0.01          # metres
+    truncation_voxels: int = 4        # truncation band = truncation_voxels * voxel_size
+    blend_alpha: float = 1.0          # f <- alpha * measured + (1 - alpha) * f
+    depth_min: float = 0.1            # metres; nearer pixels (gripper fingers) are dropped
+    depth_max: float = 3.0            # metres
+    feature_dtype: Literal["float16", "float32"] = "float16"
+    crop_to_workspace: bool = True
+    num_vertices: int = 2048          # reconstruction tokens sampled per timestamp
+    sample_stride: int = 1            # dataset: a sample every this many recorded frames
+
+
+@dataclass(frozen=True)
+class FeaturesConfig:
+    extractor: Literal["dinov2_vits14", "rgb", "radio"] = "dinov2_vits14"
+    input_size: int = 224             # pixels fed to the VFM (a multiple of its patch size)
+    dim: int = 0                      # PCA channels before fusion; 0 keeps full features
+    batch_size: int = 16
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    inputs: Literal["rgbd", "mesh", "rgbd_and_mesh"] = "rgbd_and_mesh"
+    external_camera: bool = False     # privileged_camera: add the external camera's RGB-D tokens
+    embedding_dim: int = 120
+    num_heads: int = 8
+    history: int = 3                  # K past keyposes as proprioception
+    num_history_layers: int = 3       # gripper-history cross-attention layers
+    num_cross_layers: int = 2         # action -> context cross-attention layers
+    num_self_layers: int = 4          # self-attention over action + sampled context
+    fps_ratio: float = 0.2            # farthest point sampling keeps this fraction of context
+
+
+@dataclass(frozen=True)
+class DiffusionConfig:
+    train_steps: int = 100
+    inference_steps: int = 100
+    sampler: Literal["ddpm", "ddim"] = "ddpm"
+    position_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "scaled_linear"
+    rotation_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "squaredcos_cap_v2"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    iterations: int = 100_000
+    batch_size: int = 32
+    lr: float = 1e-4
+    weight_decay: float = 5e-4
+    lr_decay_fraction: float = 0.75   # linear decay to lr_final_scale over this share of iterations
+    lr_final_scale: float = 0.5
+    val_every: int = 1000
+    val_fraction: float = 0.1         # share of episodes held out for validation
+    num_threads: int = 2
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    episodes: int = 100
+    seed_offset: int = 1_000_000      # eval seeds start here: disjoint from demo seeds by construction
+    integrate_every: int = 1          # integrate the ego frame every k control steps
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    task: TaskConfig = field(default_factory=TaskConfig)
+    reconstruction: ReconstructionConfig = field(default_factory=ReconstructionConfig)
+    features: FeaturesConfig = field(default_factory=FeaturesConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    seed: int = 0
+    variant: str = "mindmap"
+    preset: str = "paper"
+
+
+SECTIONS = ("task", "reconstruction", "features", "model", "diffusion", "train", "eval")
+
+# Which config parts each cached stage depends on: a stage's hash changes only when these do.
+STAGE_DEPENDENCIES = {
+    "demos": ("task",),
+    "dataset": ("task", "reconstruction", "features"),
+    "train": ("task", "reconstruction", "features", "model", "diffusion", "train", "seed"),
+    "eval": ("task", "reconstruction", "features", "model", "diffusion", "train", "eval", "seed"),
+}
+
+
+# ---------------------------------------------------------------- overrides
+
+def _all_keys(cfg: ExperimentConfig) -> list[str]:
+    keys = []
+    for f in fields(cfg):
+        value = getattr(cfg, f.name)
+        if is_dataclass(value):
+            keys += [f"{f.name}.{g.name}" for g in fields(value)]
+        else:
+            keys.append(f.name)
+    return keys
+
+
+def _type_hints(obj) -> dict:
+    return typing.get_type_hints(type(obj))
+
+
+def parse_value(text: str, annotation, key: str):
+    """Parse `text` as `annotation` (int, float, bool, str, Literal, tuple[...]); ConfigError names `key`."""
+    origin = typing.get_origin(annotation)
+    if origin is Literal:
+        choices = typing.get_args(annotation)
+        if text not in [str(c) for c in choices]:
+            raise ConfigError(f"{key}={text!r}: expected one of {', '.join(map(str, choices))}")
+        return next(c for c in choices if str(c) == text)
+    if origin is tuple:
+        args = typing.get_args(annotation)
+        item_type = args[0] if args else str
+        parts = [p for p in text.strip("()[] ").split(",") if p.strip()]
+        if args and args[-1] is not Ellipsis and len(parts) != len(args):
+            raise ConfigError(f"{key}={text!r}: expected a tuple of {len(args)} values")
+        return tuple(parse_value(p.strip(), item_type, key) for p in parts)
+    if annotation is bool:
+        lowered = text.lower()
+        if lowered in ("1", "true", "yes", "on"):
+            return True
+        if lowered in ("0", "false", "no", "off"):
+            return False
+        raise ConfigError(f"{key}={text!r}: expected a bool (true/false)")
+    if annotation in (int, float):
+        try:
+            value = annotation(text.replace("_", "")) if annotation is int else float(text)
+        except ValueError:
+            raise ConfigError(f"{key}={text!r}: expected {annotation.__name__}") from None
+        if annotation is float and value != value:
+            raise ConfigError(f"{key}={text!r}: expected a finite float")
+        return value
+    if annotation is str:
+        return text
+    raise ConfigError(f"{key}: cannot parse values of type {annotation}")
+
+
+def apply_overrides(cfg: ExperimentConfig, overrides: list[str] | tuple[str, ...]) -> ExperimentConfig:
+    """Apply `section.field=value` (or top-level `field=value`) strings, validated against annotations."""
+    valid = _all_keys(cfg)
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r}: expected section.field=value")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        if key not in valid:
+            close = difflib.get_close_matches(key, valid, n=3, cutoff=0.5)
+            hint = f"; did you mean {', '.join(close)}?" if close else f"; valid keys: {', '.join(valid)}"
+            raise ConfigError(f"unknown config key {key!r}{hint}")
+        if "." in key:
+            section, name = key.split(".", 1)
+            sub = getattr(cfg, section)
+            value = parse_value(text.strip(), _type_hints(sub)[name], key)
+            cfg = replace(cfg, **{section: replace(sub, **{name: value})})
+        else:
+            cfg = replace(cfg, **{key: parse_value(text.strip(), _type_hints(cfg)[key], key)})
+    return cfg
+
+
+# ---------------------------------------------------------------- JSON and hashing
+
+def to_dict(cfg: ExperimentConfig) -> dict:
+    return dataclasses.asdict(cfg)
+
+
+def from_dict(data: dict) -> ExperimentConfig:
+    """Inverse of to_dict; unknown keys fail like unknown overrides (no silent drops)."""
+    kwargs = {}
+    hints = _type_hints(ExperimentConfig())
+    for key, value in data.items():
+        if key not in hints:
+            raise ConfigError(f"unknown config key {key!r} in JSON")
+        if is_dataclass(hints[key]):
+            cls = hints[key]
+            sub_hints = typing.get_type_hints(cls)
+            unknown = set(value) - set(sub_hints)
+            if unknown:
+                raise ConfigError(f"unknown config keys {sorted(unknown)} in section {key!r}")
+            kwargs[key] = cls(**{k: tuple(v) if typing.get_origin(sub_hints[k]) is tuple else v
+                                 for k, v in value.items()})
+        else:
+            kwargs[key] = value
+    return ExperimentConfig(**kwargs)
+
+
+def to_json(cfg: ExperimentConfig) -> str:
+    return json.dumps(to_dict(cfg), indent=2, sort_keys=True)
+
+
+def from_json(text: str) -> ExperimentConfig:
+    return from_dict(json.loads(text))
+
+
+def save_config(cfg: ExperimentConfig, directory: str | Path) -> Path:
+    """Write `config.json` into `directory` atomically."""
+    path = Path(directory) / "config.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(to_json(cfg))
+    tmp.replace(path)
+    return path
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    path = Path(path)
+    return from_json((path / "config.json" if path.is_dir() else path).read_text())
+
+
+def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12) -> str:
+    """Stable content hash of exactly the config parts `stage` depends on (see STAGE_DEPENDENCIES)."""
+    if stage not in STAGE_DEPENDENCIES:
+        raise ConfigError(f"unknown stage {stage!r}; expected one of {', '.join(STAGE_DEPENDENCIES)}")
+    data = to_dict(cfg)
+    payload = {part: data[part] for part in STAGE_DEPENDENCIES[stage]}
+    blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(f"{stage}:{blob}".encode()).hexdigest()[:length]

@@ -1,0 +1,125 @@
+"""Sweep CLI: every (task, variant, seed) of a sweep definition through demos -> dataset -> train -> eval.
+
+    python -m mindmap.sweep ablations --preset smoke --dry-run
+    python -m mindmap.sweep paper --preset cpu --seeds 0 1 2
+
+A sweep definition is a JSON file in experiments/ (or any path): {"variants", "tasks", "seeds"}.
+Finished runs are rows in <out>/runs.csv; a resumed sweep skips them.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from mindmap.cli import add_config_arguments, load_imports, run_main
+from mindmap.config import ConfigError, ExperimentConfig, stage_hash, to_json
+from mindmap.registry import LAUNCHERS
+from mindmap.variants import build_config
+
+EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+
+
+def load_sweep(name_or_path: str) -> dict:
+    """Read a sweep definition by name (experiments/<name>.json) or path."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = EXPERIMENTS_DIR / f"{name_or_path}.json"
+    if not path.is_file():
+        known = sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.json"))
+        raise ConfigError(f"unknown sweep {name_or_path!r}; known: {', '.join(known)} (or a path to a .json file)")
+    data = json.loads(path.read_text())
+    missing = {"variants", "tasks", "seeds"} - set(data)
+    if missing:
+        raise ConfigError(f"sweep file {path}: missing keys {sorted(missing)}")
+    return {"name": path.stem, **data}
+
+
+def default_out_dir(sweep: str, preset: str) -> Path:
+    # the cpu preset is the published one; other presets never overwrite its results
+    return Path("results") / (sweep if preset == "cpu" else f"{sweep}-{preset}")
+
+
+def plan_runs(args: argparse.Namespace) -> tuple[dict, list[ExperimentConfig]]:
+    """All run configs of the sweep, validated up front so a bad name fails before any work."""
+    sweep = load_sweep(args.sweep)
+    tasks = args.tasks or sweep["tasks"]
+    variants = args.variants or sweep["variants"]
+    seeds = args.seeds if args.seeds is not None else sweep["seeds"]
+    configs = [build_config(task=t, variant=v, seed=s, preset=args.preset, overrides=args.overrides)
+               for t in tasks for v in variants for s in seeds]
+    return sweep, configs
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m mindmap.sweep", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("sweep", help="sweep name in experiments/ (ablations, paper) or a path to a sweep .json")
+    add_config_arguments(parser)
+    parser.add_argument("--tasks", nargs="+", help="restrict to these tasks (default: the sweep's)")
+    parser.add_argument("--variants", nargs="+", help="restrict to these variants (default: the sweep's)")
+    parser.add_argument("--seeds", nargs="+", type=int, help="seeds to run (default: the sweep's, 0 1 2)")
+    parser.add_argument("--out", type=Path, help="results directory (default results/<sweep>[-<preset>])")
+    parser.add_argument("--cache", type=Path, default=Path("runs"),
+                        help="where demos, datasets and checkpoints are cached by config hash (default runs/)")
+    parser.add_argument("--launcher", default="local", help="local | slurm (default local)")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel runs for the local launcher (default 1)")
+    parser.add_argument("--dry-run", action="store_true", help="print one line per run and exit without work")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    load_imports(args)
+    sweep, configs = plan_runs(args)
+    if args.dry_run:
+        for cfg in configs:
+            print(f"{cfg.task.name:15s} {cfg.variant:18s} seed={cfg.seed}  hash={stage_hash(cfg, 'eval')}")
+        print(f"{len(configs)} runs ({sweep['name']}, preset {args.preset})")
+        return 0
+    return execute(sweep["name"], configs, args)
+
+
+def execute(sweep_name: str, configs: list[ExperimentConfig], args: argparse.Namespace) -> int:
+    from mindmap import pipeline, results  # heavy imports only when real work starts
+
+    import mindmap.launchers  # noqa: F401  registers the launchers
+    launcher_cls = LAUNCHERS.get(args.launcher)
+    out = args.out or default_out_dir(sweep_name, args.preset)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "runs.csv"
+    done = results.finished_keys(csv_path)
+    todo = [c for c in configs if (c.task.name, c.variant, c.seed) not in done]
+    print(f"{sweep_name}: {len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do")
+    launcher = launcher_cls(jobs=args.jobs) if args.launcher == "local" else launcher_cls()
+    jobs = [(to_json(c), str(args.cache)) for c in todo]
+    failures, start = [], time.time()
+    for index, ((cfg_json, _), outcome) in enumerate(launcher.run(pipeline.run_job, jobs), 1):
+        cfg = next(c for c in todo if to_json(c) == cfg_json)
+        if isinstance(outcome, BaseException):
+            row = pipeline.failed_row(cfg, outcome)
+            failures.append(row)
+        else:
+            row = outcome
+        results.append_run(csv_path, row)
+        elapsed = time.time() - start
+        print(f"[{index}/{len(todo)}] {cfg.task.name} {cfg.variant} seed={cfg.seed}: {row['status']} "
+              f"success={row['success_rate']} ({elapsed / 60:.1f} min elapsed, "
+              f"~{elapsed / index * (len(todo) - index) / 60:.1f} min left)", flush=True)
+    rows = results.read_runs(csv_path)
+    if rows:
+        results.write_table_md(rows, out / "table.md")
+        results.plot_success(rows, out / "success.png")
+    if failures:
+        print(f"{len(failures)} run(s) failed:", file=sys.stderr)
+        for row in failures:
+            print(f"  {row['task']} {row['variant']} seed={row['seed']}: {row['error']}", file=sys.stderr)
+        return 1
+    print(f"results: {csv_path}, {out / 'table.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))

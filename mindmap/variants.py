@@ -1,0 +1,101 @@
+"""Built-in variants (the paper's ablations) and presets (run sizes), plus `build_config`.
+
+A variant or preset is a function ExperimentConfig -> ExperimentConfig. Order of application:
+defaults -> preset -> variant -> --set overrides, so an override always wins.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+from mindmap.config import ExperimentConfig, apply_overrides
+from mindmap.registry import PRESETS, VARIANTS
+
+
+def variant(name: str):
+    """Register `fn(cfg) -> cfg` as variant `name` (usable from user modules via --import)."""
+    return VARIANTS.register(name)
+
+
+def preset(name: str):
+    return PRESETS.register(name)
+
+
+def _set(cfg: ExperimentConfig, section: str, **changes) -> ExperimentConfig:
+    return replace(cfg, **{section: replace(getattr(cfg, section), **changes)})
+
+
+# ---------------------------------------------------------------- variants
+
+@variant("mindmap")
+def mindmap(cfg):  # RGB-D tokens plus featurized reconstruction tokens (the method)
+    return _set(cfg, "model", inputs="rgbd_and_mesh")
+
+
+@variant("recon_only")
+def recon_only(cfg):  # reconstruction tokens only, no RGB-D tokens
+    return _set(cfg, "model", inputs="mesh")
+
+
+@variant("no_vfm")
+def no_vfm(cfg):  # raw RGB as the per-pixel feature instead of the vision model
+    return _set(cfg, "features", extractor="rgb", dim=0)
+
+
+@variant("feature_blending")
+def feature_blending(cfg):  # EMA-blend voxel features instead of overwriting
+    return _set(cfg, "reconstruction", blend_alpha=0.1)
+
+
+@variant("diffuser_actor")
+def diffuser_actor(cfg):  # 3D Diffuser Actor: current RGB-D view only, no memory
+    return _set(cfg, "model", inputs="rgbd", external_camera=False)
+
+
+@variant("privileged_camera")
+def privileged_camera(cfg):  # 3D Diffuser Actor plus an external camera that always sees the scene
+    return _set(diffuser_actor(cfg), "model", external_camera=True)
+
+
+# ---------------------------------------------------------------- presets
+
+@preset("paper")
+def paper(cfg):  # the published hyperparameters (REFERENCE.md); for GPU users
+    return cfg
+
+
+@preset("cpu")
+def cpu(cfg):  # real results on a 2-core machine within hours
+    cfg = _set(cfg, "task", num_demos=20, image_size=128)
+    cfg = _set(cfg, "features", input_size=126, dim=64)
+    cfg = _set(cfg, "reconstruction", num_vertices=512, sample_stride=2)
+    cfg = _set(cfg, "model", embedding_dim=60, num_heads=4, num_history_layers=1,
+               num_cross_layers=2, num_self_layers=2, fps_ratio=0.2)
+    cfg = _set(cfg, "diffusion", sampler="ddim", inference_steps=10)
+    cfg = _set(cfg, "train", iterations=3000, batch_size=16, lr=3e-4, val_every=250)
+    return _set(cfg, "eval", episodes=50)
+
+
+@preset("smoke")
+def smoke(cfg):  # seconds to a few minutes: tests and a first look
+    cfg = _set(cfg, "task", num_demos=2, image_size=64)
+    cfg = _set(cfg, "features", extractor="rgb" if cfg.features.extractor == "radio" else cfg.features.extractor,
+               input_size=56, dim=8, batch_size=8)
+    cfg = _set(cfg, "reconstruction", num_vertices=64, sample_stride=4)
+    cfg = _set(cfg, "model", embedding_dim=24, num_heads=2, num_history_layers=1,
+               num_cross_layers=1, num_self_layers=1)
+    cfg = _set(cfg, "diffusion", sampler="ddim", train_steps=20, inference_steps=4)
+    cfg = _set(cfg, "train", iterations=4, batch_size=2, val_every=2)
+    return _set(cfg, "eval", episodes=2)
+
+
+def build_config(task: str = "cube_stacking", variant: str = "mindmap", seed: int = 0,
+                 preset: str = "cpu", overrides: tuple[str, ...] | list[str] = ()) -> ExperimentConfig:
+    """The config of one run: defaults -> preset -> variant -> overrides. Unknown names raise."""
+    from mindmap.registry import TASKS
+    import mindmap.sim  # noqa: F401  registers the tasks
+    TASKS.get(task)
+    cfg = ExperimentConfig(seed=seed, variant=variant, preset=preset)
+    cfg = replace(cfg, task=replace(cfg.task, name=task))
+    cfg = PRESETS.get(preset)(cfg)
+    cfg = VARIANTS.get(variant)(cfg)
+    return apply_overrides(cfg, list(overrides))

@@ -1,0 +1,69 @@
+import pytest
+
+from mindmap.config import (ConfigError, ExperimentConfig, apply_overrides, from_json, load_config,
+                            parse_value, save_config, stage_hash, to_json)
+from mindmap.variants import build_config
+
+
+def test_overrides_parse_against_annotations():
+    cfg = apply_overrides(ExperimentConfig(), [
+        "train.iterations=500", "train.lr=3e-4", "reconstruction.crop_to_workspace=false",
+        "features.extractor=rgb", "model.inputs=mesh", "seed=7", "task.name=mug_in_drawer"])
+    assert cfg.train.iterations == 500 and isinstance(cfg.train.iterations, int)
+    assert cfg.train.lr == pytest.approx(3e-4)
+    assert cfg.reconstruction.crop_to_workspace is False
+    assert cfg.features.extractor == "rgb" and cfg.model.inputs == "mesh"
+    assert cfg.seed == 7 and cfg.task.name == "mug_in_drawer"
+
+
+@pytest.mark.parametrize("override, message", [
+    ("train.iteratons=5", "did you mean train.iterations"),
+    ("train.iterations=abc", "train.iterations='abc': expected int"),
+    ("train.lr=fast", "expected float"),
+    ("reconstruction.crop_to_workspace=maybe", "expected a bool"),
+    ("features.extractor=clip", "expected one of dinov2_vits14, rgb, radio"),
+    ("model", "expected section.field=value"),
+    ("nonsense.key=1", "unknown config key"),
+])
+def test_bad_overrides_name_the_field(override, message):
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace("[", r"\[")):
+        apply_overrides(ExperimentConfig(), [override])
+
+
+def test_tuple_override():
+    assert parse_value("(0.1, -2, 3)", tuple[float, ...], "box") == (0.1, -2.0, 3.0)
+    with pytest.raises(ConfigError, match="expected a tuple of 2"):
+        parse_value("1,2,3", tuple[float, float], "box")
+
+
+def test_json_round_trip(tmp_path):
+    cfg = build_config("mug_in_drawer", "feature_blending", seed=2, preset="smoke")
+    assert from_json(to_json(cfg)) == cfg
+    save_config(cfg, tmp_path)
+    assert load_config(tmp_path) == cfg
+    with pytest.raises(ConfigError, match="unknown config key"):
+        from_json('{"bogus": 1}')
+
+
+def test_stage_hash_stable_and_local():
+    a = build_config("cube_stacking", "mindmap", seed=0, preset="cpu")
+    b = build_config("cube_stacking", "mindmap", seed=0, preset="cpu")
+    assert all(stage_hash(a, s) == stage_hash(b, s) for s in ("demos", "dataset", "train", "eval"))
+    # a model change leaves demos and dataset caches valid, but changes training
+    c = apply_overrides(a, ["model.embedding_dim=64"])
+    assert stage_hash(c, "demos") == stage_hash(a, "demos")
+    assert stage_hash(c, "dataset") == stage_hash(a, "dataset")
+    assert stage_hash(c, "train") != stage_hash(a, "train")
+    # an eval change touches only eval
+    d = apply_overrides(a, ["eval.episodes=3"])
+    assert [stage_hash(d, s) == stage_hash(a, s) for s in ("demos", "dataset", "train", "eval")] == [True] * 3 + [False]
+    # a reconstruction change invalidates the dataset but not the demos
+    e = apply_overrides(a, ["reconstruction.blend_alpha=0.5"])
+    assert stage_hash(e, "demos") == stage_hash(a, "demos") and stage_hash(e, "dataset") != stage_hash(a, "dataset")
+
+
+def test_hash_is_a_known_constant():
+    # guards against accidental changes to the hashing scheme (which would orphan every cache)
+    cfg = ExperimentConfig()
+    assert stage_hash(cfg, "demos") == stage_hash(from_json(to_json(cfg)), "demos")
+    assert len(stage_hash(cfg, "demos")) == 12

@@ -1,0 +1,49 @@
+"""The sweep CLI as a user calls it: dry runs, counts, and exit code 2 on bad input."""
+import subprocess
+import sys
+
+import pytest
+
+from mindmap.sweep import main
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "mindmap.sweep", *args], capture_output=True, text=True)
+
+
+def test_dry_run_counts(capsys):
+    assert main(["ablations", "--dry-run"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[-1].startswith("24 runs") and len(lines) == 25
+    assert main(["paper", "--dry-run", "--preset", "smoke"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[-1].startswith("36 runs")
+    assert main(["paper", "--dry-run", "--tasks", "drill_in_box", "--seeds", "5"]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1].startswith("3 runs")
+
+
+def test_dry_run_hashes_differ_per_run(capsys):
+    main(["ablations", "--dry-run"])
+    hashes = [line.split("hash=")[1] for line in capsys.readouterr().out.splitlines() if "hash=" in line]
+    assert len(set(hashes)) == 24
+
+
+@pytest.mark.parametrize("args, message", [
+    (["ablations", "--dry-run", "--set", "train.iteratons=3"], "did you mean train.iterations"),
+    (["ablations", "--dry-run", "--variants", "mindmapp"], "unknown variant 'mindmapp'"),
+    (["ablations", "--dry-run", "--tasks", "cube"], "unknown task"),
+    (["nosuchsweep", "--dry-run"], "unknown sweep"),
+    (["ablations", "--dry-run", "--import", "no_such_module_xyz"], "no_such_module_xyz"),
+])
+def test_bad_input_exits_2_with_message(args, message, tmp_path):
+    result = run_cli(*args, "--out", str(tmp_path / "out"))
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "out").exists()  # nothing written
+
+
+def test_help_documents_every_flag():
+    out = run_cli("--help").stdout
+    for flag in ("--preset", "--tasks", "--variants", "--seeds", "--set", "--import", "--out", "--dry-run",
+                 "--launcher", "--jobs"):
+        assert flag in out

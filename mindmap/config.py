@@ -24,7 +24,7 @@ class TaskConfig:
     num_demos: int = 100              # successful expert demonstrations to record
     demo_seed_offset: int = 0         # demo episode i uses seed demo_seed_offset + i
     image_size: int = 128             # ego (and external) camera H = W in pixels
-    record_every: int = 2             # record one frame every this many control steps
+    record_every: int = 1             # record one frame every this many control steps (paper: every)
     max_steps: int = 500              # episode cap in control steps
     keypose_timeout: int = 40         # control steps before a keypose counts as reached anyway
 
@@ -61,6 +61,7 @@ class ModelConfig:
     num_cross_layers: int = 2         # action -> context cross-attention layers
     num_self_layers: int = 4          # self-attention over action + sampled context
     fps_ratio: float = 0.2            # farthest point sampling keeps this fraction of context
+    num_branch_layers: int = 2        # self-attention layers in each of the position and rotation branches
 
 
 @dataclass(frozen=True)
@@ -89,7 +90,7 @@ class TrainConfig:
 class EvalConfig:
     episodes: int = 100
     seed_offset: int = 1_000_000      # eval seeds start here: disjoint from demo seeds by construction
-    integrate_every: int = 1          # integrate the ego frame every k control steps
+    integrate_every: int = 1          # integrate the ego frame every k control steps (match record_every)
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,8 @@ SECTIONS = ("task", "reconstruction", "features", "model", "diffusion", "train",
 # Which config parts each cached stage depends on: a stage's hash changes only when these do.
 STAGE_DEPENDENCIES = {
     "demos": ("task",),
-    "dataset": ("task", "reconstruction", "features"),
+    "dataset": ("task", "reconstruction", "features", "model.history", "model.external_camera",
+                "train.val_fraction"),  # history length is stored; the PCA is fit on the training split
     "train": ("task", "reconstruction", "features", "model", "diffusion", "train", "seed"),
     "eval": ("task", "reconstruction", "features", "model", "diffusion", "train", "eval", "seed"),
 }
@@ -244,6 +246,9 @@ def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12) -> str:
     if stage not in STAGE_DEPENDENCIES:
         raise ConfigError(f"unknown stage {stage!r}; expected one of {', '.join(STAGE_DEPENDENCIES)}")
     data = to_dict(cfg)
-    payload = {part: data[part] for part in STAGE_DEPENDENCIES[stage]}
+    payload = {}
+    for part in STAGE_DEPENDENCIES[stage]:  # a whole section, a top-level field, or section.field
+        section, _, name = part.partition(".")
+        payload[part] = data[section][name] if name else data[section]
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(f"{stage}:{blob}".encode()).hexdigest()[:length]

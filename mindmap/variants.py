@@ -65,19 +65,19 @@ def paper(cfg):  # the published hyperparameters (REFERENCE.md); for GPU users
 
 @preset("cpu")
 def cpu(cfg):  # real results on a 2-core machine within hours
-    cfg = _set(cfg, "task", num_demos=20, image_size=128)
+    cfg = _set(cfg, "task", num_demos=20, image_size=128, record_every=2)
     cfg = _set(cfg, "features", input_size=126, dim=64)
     cfg = _set(cfg, "reconstruction", num_vertices=512, sample_stride=2)
     cfg = _set(cfg, "model", embedding_dim=60, num_heads=4, num_history_layers=1,
                num_cross_layers=2, num_self_layers=2, fps_ratio=0.2)
     cfg = _set(cfg, "diffusion", sampler="ddim", inference_steps=10)
     cfg = _set(cfg, "train", iterations=3000, batch_size=16, lr=3e-4, val_every=250)
-    return _set(cfg, "eval", episodes=50)
+    return _set(cfg, "eval", episodes=50, integrate_every=2)  # integrate as often as demos record
 
 
 @preset("smoke")
 def smoke(cfg):  # seconds to a few minutes: tests and a first look
-    cfg = _set(cfg, "task", num_demos=2, image_size=64)
+    cfg = _set(cfg, "task", num_demos=2, image_size=64, record_every=2)
     cfg = _set(cfg, "features", extractor="rgb" if cfg.features.extractor == "radio" else cfg.features.extractor,
                input_size=56, dim=8, batch_size=8)
     cfg = _set(cfg, "reconstruction", num_vertices=64, sample_stride=4)
@@ -85,7 +85,7 @@ def smoke(cfg):  # seconds to a few minutes: tests and a first look
                num_cross_layers=1, num_self_layers=1)
     cfg = _set(cfg, "diffusion", sampler="ddim", train_steps=20, inference_steps=4)
     cfg = _set(cfg, "train", iterations=4, batch_size=2, val_every=2)
-    return _set(cfg, "eval", episodes=2)
+    return _set(cfg, "eval", episodes=2, integrate_every=2)
 
 
 def build_config(task: str = "cube_stacking", variant: str = "mindmap", seed: int = 0,

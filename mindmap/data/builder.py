@@ -1,0 +1,170 @@
+"""Dataset builder: demos -> per-timestamp samples (RGB-D tokens, featurized reconstruction, history,
+next keypose), cached under a directory named by the dataset stage hash.
+
+Layout of a finished dataset directory:
+    config.json          the run config that built it (only the dataset-stage fields matter)
+    meta.json            feature_dim, num_eef, has_head, workspace, episodes, timings, bytes per sample
+    pca.npz              the PCA fitted on training frames (only when features.dim > 0)
+    episode_<seed>.npz   all samples of one demo, float16 tokens, compressed
+    MANIFEST.json        every file's size and crc32; written last, so its presence means complete
+A build goes into `<dir>.partial/` and is renamed when complete; finished episodes in a partial
+build survive a kill and are not redone.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from mindmap.config import ExperimentConfig, save_config
+from mindmap.data.demo_file import list_episodes, read_episode
+from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays
+from mindmap.features.pca import PCA, fit as fit_pca
+from mindmap.sim import get_task
+
+FLOAT16_KEYS = ("rgbd_xyz", "rgbd_feat", "mesh_xyz", "mesh_feat", "ext_xyz", "ext_feat")
+
+
+def _crc(path: Path) -> int:
+    return zlib.crc32(path.read_bytes())
+
+
+def is_complete(directory: Path) -> bool:
+    """True when the manifest exists and every listed file has its recorded size and crc32."""
+    manifest = directory / "MANIFEST.json"
+    if not manifest.is_file():
+        return False
+    try:
+        entries = json.loads(manifest.read_text())
+        return all((directory / name).is_file() and (directory / name).stat().st_size == size
+                   and _crc(directory / name) == crc for name, (size, crc) in entries.items())
+    except (ValueError, OSError, TypeError):
+        return False
+
+
+def _save_npz(path: Path, arrays: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def split_episodes(seeds: list[int], val_fraction: float) -> tuple[list[int], list[int]]:
+    """Deterministic split by episode: the last ceil(val_fraction * n) seeds (sorted) validate."""
+    seeds = sorted(seeds)
+    n_val = min(len(seeds) - 1, int(np.ceil(val_fraction * len(seeds)))) if len(seeds) > 1 else 0
+    return seeds[:len(seeds) - n_val], seeds[len(seeds) - n_val:]
+
+
+def _fit_pca(cfg: ExperimentConfig, builder: TokenBuilder, demo_paths: list[Path]) -> PCA:
+    """PCA on ego frames of training episodes only (every 4th frame: enough rows, a quarter of the cost)."""
+    train_seeds, _ = split_episodes([read_episode(p).seed for p in demo_paths], cfg.train.val_fraction)
+    rows = []
+    for path in demo_paths:
+        ep = read_episode(path)
+        if ep.seed in train_seeds:
+            feats = builder.extractor.extract(ep.ego.rgb[::4])
+            rows.append(feats.reshape(-1, feats.shape[-1]))
+    return fit_pca(np.concatenate(rows), cfg.features.dim)
+
+
+def build_episode_samples(cfg: ExperimentConfig, builder: TokenBuilder, ep, timings: dict) -> dict:
+    """Replay one demo in time order through the extractor and a fresh FeatureTSDF; a sample every
+    `sample_stride` frames uses only frames at or before it (no leakage from the future)."""
+    builder.reset()
+    t0 = time.perf_counter()
+    ego_feats = builder.features(ep.ego.rgb)  # every frame is integrated, so every frame is extracted
+    timings["extract"] += time.perf_counter() - t0
+    kp = ep.keyposes
+    keyposes = keypose_arrays(kp.eef_pos, kp.eef_quat, kp.closedness, kp.head_yaw)
+    stride = cfg.reconstruction.sample_stride
+    samples: dict[str, list] = {}
+    for t in range(len(ep.ego.rgb)):
+        t0 = time.perf_counter()
+        builder.integrate(ep.ego.rgb[t], ep.ego.depth[t], ep.ego.intrinsics[t], ep.ego.cam_to_world[t],
+                          ep.ego.robot_mask[t], ego_feats[t])
+        timings["integrate"] += time.perf_counter() - t0
+        indices = history_indices(kp.reached_frame, t, cfg.model.history)
+        if t % stride or indices is None:
+            continue
+        history, target = indices
+        t0 = time.perf_counter()
+        rng = np.random.default_rng([ep.seed, t])  # the vertex subsample is reproducible per frame
+        tokens = {"mesh": builder.mesh_tokens(rng)}
+        timings["vertices"] += time.perf_counter() - t0
+        tokens["rgbd"] = builder.camera_tokens(ep.ego.depth[t], ep.ego.intrinsics[t], ep.ego.cam_to_world[t],
+                                               ego_feats[t])
+        if cfg.model.external_camera:
+            t0 = time.perf_counter()
+            ext_feats = builder.features(ep.external.rgb[t:t + 1])[0]
+            timings["extract"] += time.perf_counter() - t0
+            tokens["ext"] = builder.camera_tokens(ep.external.depth[t], ep.external.intrinsics[t],
+                                                  ep.external.cam_to_world[t], ext_feats)
+        row = {"frame": np.int32(t)}
+        for stream, (xyz, feat, mask) in tokens.items():
+            row.update({f"{stream}_xyz": xyz, f"{stream}_feat": feat, f"{stream}_mask": mask})
+        for key, value in keyposes.items():
+            row[f"history_{key}"] = value[history]
+            row[f"target_{key}"] = value[target]
+        for key, value in row.items():
+            samples.setdefault(key, []).append(value)
+    return {k: np.stack(v).astype(np.float16) if k in FLOAT16_KEYS else np.stack(v) for k, v in samples.items()}
+
+
+def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress: bool = True) -> Path:
+    """Build (or reuse) the dataset of `cfg` from the demos in `demo_dir` into `out_dir`."""
+    out_dir = Path(out_dir)
+    if is_complete(out_dir):
+        return out_dir
+    if out_dir.exists():  # corrupt or partial final directory: never trust it
+        shutil.rmtree(out_dir)
+    partial = out_dir.with_name(out_dir.name + ".partial")
+    partial.mkdir(parents=True, exist_ok=True)
+    save_config(cfg, partial)
+    spec = get_task(cfg.task.name)
+    demo_paths = list_episodes(demo_dir)
+    if not demo_paths:
+        raise FileNotFoundError(f"no demonstration files in {demo_dir}")
+    builder = TokenBuilder(cfg, spec)
+    pca = None
+    if 0 < cfg.features.dim < builder.extractor.dim:
+        pca_path = partial / "pca.npz"
+        pca = PCA.load(pca_path) if pca_path.is_file() else _fit_pca(cfg, builder, demo_paths)
+        if not pca_path.is_file():
+            pca.save(pca_path)
+        builder = TokenBuilder(cfg, spec, pca)
+    timings = dict.fromkeys(("extract", "integrate", "vertices", "write"), 0.0)
+    episodes, frames, num_samples, start = [], 0, 0, time.perf_counter()
+    for path in tqdm(demo_paths, desc=f"dataset {cfg.task.name}", disable=not progress):
+        ep = read_episode(path)
+        target = partial / f"episode_{ep.seed:07d}.npz"
+        frames += len(ep.ego.rgb)
+        if not target.is_file():
+            arrays = build_episode_samples(cfg, builder, ep, timings)
+            t0 = time.perf_counter()
+            _save_npz(target, arrays)
+            timings["write"] += time.perf_counter() - t0
+        with np.load(target) as data:
+            num_samples += len(data["frame"])
+        episodes.append(ep.seed)
+    data_bytes = sum(p.stat().st_size for p in partial.glob("episode_*.npz"))
+    wall = time.perf_counter() - start
+    meta = {"task": cfg.task.name, "feature_dim": builder.feature_dim, "num_eef": spec.num_eef,
+            "has_head": spec.has_head, "workspace": list(spec.workspace), "episodes": episodes,
+            "num_samples": num_samples, "bytes_per_sample": data_bytes / max(num_samples, 1),
+            "frames": frames, "wall_s": wall, "frames_per_s": frames / max(wall, 1e-9),
+            "timings_s": timings, "external_camera": cfg.model.external_camera}
+    (partial / "meta.json").write_text(json.dumps(meta, indent=2))
+    manifest = {p.name: (p.stat().st_size, _crc(p)) for p in sorted(partial.iterdir()) if p.is_file()}
+    (partial / "MANIFEST.json").write_text(json.dumps(manifest, indent=1))
+    os.replace(partial, out_dir)
+    return out_dir
+
+
+def load_meta(dataset_dir: Path) -> dict:
+    return json.loads((Path(dataset_dir) / "meta.json").read_text())

@@ -1,0 +1,93 @@
+"""Turning observations into policy tokens: the ONE code path shared by the dataset builder and the
+closed-loop evaluation, so training and deployment see identical inputs.
+
+Frames: world metres; cam_to_world 4x4 with OpenCV axes; quaternions w-x-y-z.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from mindmap.config import ExperimentConfig
+from mindmap.features import feature_pixel_centres, make_extractor
+from mindmap.features.pca import PCA
+from mindmap.policy.geometry import quat_to_rot6d
+from mindmap.reconstruction import FeatureTSDF, sample_vertices
+from mindmap.sim.api import TaskSpec
+
+
+def backproject_feature_pixels(depth: np.ndarray, features: np.ndarray, intrinsics: np.ndarray,
+                               cam_to_world: np.ndarray, depth_min: float, depth_max: float):
+    """RGB-D tokens: each feature pixel's centre lifted to a world point with the depth under it.
+
+    depth (H,W) metres z-depth; features (h,w,C). Returns xyz (h*w,3) float32 world metres,
+    feat (h*w,C) float32, mask (h*w,) bool (False where the depth is missing or out of range).
+    """
+    height, width = depth.shape
+    h, w = features.shape[:2]
+    centres = feature_pixel_centres(h, w, height, width).reshape(-1, 2)   # (x, y) image pixels
+    u, v = centres[:, 0] - 0.5, centres[:, 1] - 0.5                       # OpenCV: integer = pixel centre
+    cols = np.clip(np.round(u).astype(int), 0, width - 1)
+    rows = np.clip(np.round(v).astype(int), 0, height - 1)
+    z = depth[rows, cols].astype(np.float64)
+    valid = np.isfinite(z) & (z >= depth_min) & (z <= depth_max)
+    z = np.where(valid, z, 0.0)
+    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
+    cam = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z, np.ones_like(z)], axis=-1)
+    xyz = (cam @ cam_to_world.T)[:, :3].astype(np.float32)
+    feat = features.reshape(h * w, -1).astype(np.float32)
+    xyz[~valid] = 0.0
+    feat = np.where(valid[:, None], feat, 0.0).astype(np.float32)
+    return xyz, feat, valid
+
+
+def keypose_arrays(pos, quat, closedness, head_yaw) -> dict:
+    """Keypose arrays (..., E, 3/4), (..., E), (...) -> dict with pos, rot6d, closedness, head_yaw float32."""
+    rot6d = quat_to_rot6d(torch.as_tensor(np.asarray(quat), dtype=torch.float64)).numpy()
+    return {"pos": np.asarray(pos, np.float32), "rot6d": rot6d.astype(np.float32),
+            "closedness": np.asarray(closedness, np.float32), "head_yaw": np.asarray(head_yaw, np.float32)}
+
+
+def history_indices(reached_frame: np.ndarray, t: int, k: int) -> tuple[np.ndarray, int] | None:
+    """Indices of the last k keyposes reached at or before frame t (oldest repeated as padding),
+    and the index of the target keypose (the first not yet reached). None after the last keypose."""
+    reached = np.flatnonzero(reached_frame <= t)
+    later = np.flatnonzero(reached_frame > t)
+    if len(reached) == 0 or len(later) == 0:
+        return None
+    last = reached[-k:]
+    padded = np.concatenate([np.full(k - len(last), last[0]), last])
+    return padded, int(later[0])
+
+
+class TokenBuilder:
+    """Feature extraction, the per-episode FeatureTSDF and token assembly for one run config."""
+
+    def __init__(self, cfg: ExperimentConfig, spec: TaskSpec, pca: PCA | None = None):
+        self.cfg, self.spec, self.pca = cfg, spec, pca
+        self.extractor = make_extractor(cfg.features)
+        self.feature_dim = pca.dim if pca is not None else self.extractor.dim
+        self.recon = FeatureTSDF(cfg.reconstruction, feature_dim=self.feature_dim, workspace=spec.workspace)
+
+    def features(self, rgb: np.ndarray) -> np.ndarray:
+        """uint8 (B,H,W,3) -> float32 (B,h,w,C) after the optional PCA."""
+        feats = self.extractor.extract(rgb)
+        if self.pca is not None:
+            b, h, w, c = feats.shape
+            feats = self.pca.transform(feats.reshape(-1, c)).reshape(b, h, w, -1)
+        return feats.astype(np.float32)
+
+    def reset(self) -> None:
+        self.recon.reset()
+
+    def integrate(self, rgb, depth, intrinsics, cam_to_world, robot_mask, features) -> None:
+        """Fuse one ego frame into the map; the robot's own pixels are excluded."""
+        self.recon.integrate(depth, rgb, features, intrinsics, cam_to_world, mask=~np.asarray(robot_mask, bool))
+
+    def camera_tokens(self, depth, intrinsics, cam_to_world, features) -> tuple:
+        rc = self.cfg.reconstruction
+        return backproject_feature_pixels(depth, features, intrinsics, cam_to_world, rc.depth_min, rc.depth_max)
+
+    def mesh_tokens(self, rng: np.random.Generator) -> tuple:
+        verts, feats = self.recon.featurized_vertices()
+        return sample_vertices(verts, feats, self.cfg.reconstruction.num_vertices, rng)

@@ -1,0 +1,231 @@
+"""Closed-loop evaluation: a fresh FeatureTSDF per episode, the policy picks each next keypose, the
+same keypose executor as the experts moves the robot.
+
+    python -m mindmap.evaluate --task cube_stacking --checkpoint runs/checkpoints/<dir> --episodes 50
+    python -m mindmap.evaluate --task cube_stacking --actor expert --episodes 20 --preset smoke
+
+Actors: `policy` (a checkpoint), `expert` (the scripted expert, checks the harness and the task),
+`idle` (holds the start pose: a no-memory sanity baseline that must score 0).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from mindmap.cli import add_config_arguments, load_imports, run_main
+from mindmap.config import ConfigError, ExperimentConfig, apply_overrides, load_config
+from mindmap.sim import get_task
+from mindmap.sim.api import Keypose
+
+
+@dataclass
+class EpisodeResult:
+    seed: int
+    success: bool
+    steps: int
+    decisions: int
+    wall_s: float
+    failure_reason: str
+
+
+class IdleActor:
+    """Commands the start pose forever: no perception, no memory. Any success would be a harness bug."""
+
+    def __init__(self, env):
+        self.env = env
+
+    def reset(self, seed):
+        self.start = self.env.robot_state()
+
+    def on_step(self, step):
+        pass
+
+    def choose_next(self):
+        return self.start
+
+
+class ExpertActor:
+    def __init__(self, env):
+        self.env = env
+
+    def reset(self, seed):
+        self.expert = get_task(self.env.spec.name).make_expert(self.env)
+
+    def on_step(self, step):
+        pass
+
+    def choose_next(self):
+        return self.expert.next_keypose()
+
+
+class PolicyActor:
+    """Integrates ego frames into the episode's map and samples keyposes from a trained policy."""
+
+    def __init__(self, env, cfg: ExperimentConfig, policy, pca=None):
+        from mindmap.data.tokens import TokenBuilder
+        self.env, self.cfg, self.policy = env, cfg, policy
+        self.tokens = TokenBuilder(cfg, env.spec, pca)
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+
+    def reset(self, seed):
+        self.tokens.reset()
+        self.rng = np.random.default_rng([seed, 0])
+        self.history = [self.env.robot_state()]   # keypose 0 is the start pose, as in the demos
+        self.latest = None
+        self.on_step(0)
+
+    def on_step(self, step):
+        if step % self.cfg.eval.integrate_every:
+            return
+        frame = self.env.render_ego()
+        feats = self.tokens.features(frame.rgb[None])[0]
+        self.tokens.integrate(frame.rgb, frame.depth, frame.intrinsics, frame.cam_to_world, frame.robot_mask, feats)
+        self.latest = (frame, feats)
+
+    def _batch(self) -> dict:
+        from mindmap.data.tokens import keypose_arrays
+        frame, feats = self.latest
+        streams = {"rgbd": self.tokens.camera_tokens(frame.depth, frame.intrinsics, frame.cam_to_world, feats),
+                   "mesh": self.tokens.mesh_tokens(self.rng)}
+        if self.cfg.model.external_camera:
+            ext = self.env.render_external()
+            streams["ext"] = self.tokens.camera_tokens(ext.depth, ext.intrinsics, ext.cam_to_world,
+                                                       self.tokens.features(ext.rgb[None])[0])
+        batch = {}
+        for name, (xyz, feat, mask) in streams.items():
+            batch.update({f"{name}_xyz": xyz, f"{name}_feat": feat, f"{name}_mask": mask})
+        k = self.cfg.model.history
+        recent = ([self.history[0]] * k + self.history)[-k:]   # pad by repeating the oldest
+        hist = keypose_arrays(np.stack([h.pos for h in recent]), np.stack([h.quat for h in recent]),
+                              np.stack([h.closedness for h in recent]), np.array([h.head_yaw for h in recent]))
+        batch.update({f"history_{key}": value for key, value in hist.items()})
+        return {key: torch.as_tensor(np.asarray(v, dtype=bool if key.endswith("mask") else np.float32))[None]
+                for key, v in batch.items()}
+
+    def choose_next(self):
+        with torch.inference_mode():
+            out = self.policy.sample(self._batch(), generator=self.generator)
+        keypose = Keypose(pos=out["pos"][0].numpy().astype(np.float64), quat=out["quat"][0].numpy().astype(np.float64),
+                          closedness=(out["closedness"][0].numpy() > 0.5).astype(np.float64),
+                          head_yaw=float(out["head_yaw"][0]) if self.env.spec.has_head else 0.0)
+        self.history.append(keypose)
+        return keypose
+
+
+def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
+    """One closed-loop episode: decide, execute to the keypose (or the timeout), repeat until success,
+    the actor gives up (None), or the step cap."""
+    from mindmap.sim.executor import execute_keypose
+    start = time.perf_counter()
+    env.reset(seed)
+    actor.reset(seed)
+    steps = decisions = 0
+    success = False
+    while steps < cfg.task.max_steps:
+        target = actor.choose_next()
+        if target is None:
+            break
+        decisions += 1
+        budget = min(cfg.task.keypose_timeout, cfg.task.max_steps - steps)
+        offset = steps
+        steps += execute_keypose(env, target, budget, on_step=lambda i: actor.on_step(offset + i + 1))
+        if env.success():
+            success = True
+            break
+    reason = "" if success else (env.failure_reason() or "timeout")
+    return EpisodeResult(seed, success, steps, decisions, time.perf_counter() - start, reason)
+
+
+def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | None = None,
+             episodes: int | None = None, out_csv: Path | None = None, progress: bool = True) -> list[EpisodeResult]:
+    """Evaluate over held-out seeds eval.seed_offset + i; per-episode rows go to `out_csv` (atomic)."""
+    spec = get_task(cfg.task.name)
+    env = spec.make_env(cfg.task)
+    if actor == "policy":
+        from mindmap.train import load_policy
+        policy, _ = load_policy(checkpoint)
+        pca_path = Path(checkpoint) / "pca.npz"
+        from mindmap.features.pca import PCA
+        agent = PolicyActor(env, cfg, policy, PCA.load(pca_path) if pca_path.is_file() else None)
+    elif actor == "expert":
+        agent = ExpertActor(env)
+    elif actor == "idle":
+        agent = IdleActor(env)
+    else:
+        raise ConfigError(f"actor {actor!r}: expected policy, expert or idle")
+    n = episodes if episodes is not None else cfg.eval.episodes
+    results = []
+    try:
+        for i in tqdm(range(n), desc=f"eval {cfg.task.name} {actor}", disable=not progress):
+            results.append(run_episode(env, agent, cfg.eval.seed_offset + i, cfg))
+    finally:
+        env.close()
+    if out_csv is not None:
+        write_episodes_csv(results, Path(out_csv))
+    return results
+
+
+def write_episodes_csv(results: list[EpisodeResult], path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(asdict(results[0]) if results else EpisodeResult.__annotations__))
+        writer.writeheader()
+        writer.writerows(asdict(r) for r in results)
+    os.replace(tmp, path)
+
+
+def checkpoint_config(checkpoint: Path, overrides: list[str]) -> ExperimentConfig:
+    """The checkpoint's own config with overrides. The map and tokens must be built exactly as for
+    training, so changing features, reconstruction or model fields is an error (sampler, eval and
+    episode-length fields may change)."""
+    trained = load_config(checkpoint)
+    cfg = apply_overrides(trained, overrides)
+    for section in ("features", "reconstruction", "model"):
+        if getattr(cfg, section) != getattr(trained, section):
+            raise ConfigError(f"overrides change {section}.* of the checkpoint (trained with "
+                              f"{getattr(trained, section)}); evaluation must build tokens as training did")
+    return cfg
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m mindmap.evaluate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", help="task name (default: the checkpoint's)")
+    parser.add_argument("--checkpoint", type=Path, help="checkpoint directory (with config.json)")
+    parser.add_argument("--actor", default="policy", choices=["policy", "expert", "idle"])
+    parser.add_argument("--episodes", type=int, help="episodes (default eval.episodes)")
+    parser.add_argument("--out", type=Path, help="per-episode CSV to write")
+    add_config_arguments(parser)
+    args = parser.parse_args(argv)
+    load_imports(args)
+    if args.actor == "policy":
+        if args.checkpoint is None:
+            raise ConfigError("--checkpoint is required for --actor policy")
+        cfg = checkpoint_config(args.checkpoint, args.overrides)
+        if args.task and args.task != cfg.task.name:
+            raise ConfigError(f"--task {args.task}: the checkpoint was trained on {cfg.task.name}")
+    else:
+        from mindmap.variants import build_config
+        cfg = build_config(task=args.task or "cube_stacking", preset=args.preset, overrides=args.overrides)
+    results = evaluate(cfg, args.actor, args.checkpoint, args.episodes, args.out)
+    wins = sum(r.success for r in results)
+    reasons = {}
+    for r in results:
+        if not r.success:
+            reasons[r.failure_reason] = reasons.get(r.failure_reason, 0) + 1
+    print(f"{cfg.task.name} {args.actor}: {wins}/{len(results)} successes ({100 * wins / max(len(results), 1):.0f} %)"
+          f"; failures: {reasons or 'none'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))

@@ -1,0 +1,213 @@
+"""Launchers: run `fn(job)` for every job, here or on a cluster, and yield outcomes as jobs finish.
+
+One interface for all of them:
+
+    launcher = LAUNCHERS.get("local")(jobs=2)          # or LAUNCHERS.get("slurm")(partition="gpu", ...)
+    for job, outcome in launcher.run(fn, jobs):
+        if isinstance(outcome, BaseException): ...     # that job failed; the others go on
+        else: ...                                      # fn(job)'s return value
+
+`fn` must be a picklable module-level function and every job a picklable argument; `fn` is called
+with the job as its only argument. An exception in a job is yielded as the outcome, never raised;
+when it happened in another process, its remote traceback text is attached as `__cause__`
+(a `RemoteTraceback`). Closing the generator early (Ctrl-C, break) cancels jobs not yet finished.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import sys
+import time
+import traceback
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterator, Sequence
+
+from mindmap.registry import LAUNCHERS
+
+Outcome = Any  # fn's return value, or the BaseException the job raised
+
+
+class RemoteTraceback(Exception):
+    """The formatted traceback of an exception raised in another process (set as its __cause__)."""
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+class JobError(RuntimeError):
+    """A job's exception that could not be pickled back; carries its type name, message and traceback."""
+
+
+@dataclass(frozen=True)
+class _Failure:
+    """What a worker returns instead of raising, so the original exception type survives the trip."""
+    exception: BaseException
+    traceback: str
+
+
+def call_capturing(fn: Callable, job: Any) -> Any:
+    """Worker side: fn(job), or a _Failure holding its exception and traceback text."""
+    try:
+        return fn(job)
+    except (Exception, SystemExit) as err:  # a job's sys.exit() is its failure, not the worker's
+        text = traceback.format_exc()
+        try:
+            import pickle
+            pickle.dumps(err)
+        except Exception:  # unpicklable exception: send its text instead
+            err = JobError(f"{type(err).__name__}: {err}")
+        return _Failure(err, text)
+
+
+def _unwrap(value: Any) -> Outcome:
+    """Caller side: turn a _Failure back into its exception with the remote traceback as cause."""
+    if isinstance(value, _Failure):
+        value.exception.__cause__ = RemoteTraceback(value.traceback)
+        return value.exception
+    return value
+
+
+# ---------------------------------------------------------------- local
+
+@LAUNCHERS.register("local")
+class LocalLauncher:
+    """Run jobs on this machine: in-process one after another (jobs=1), or in `jobs` spawned processes."""
+
+    def __init__(self, jobs: int = 1):
+        if not isinstance(jobs, int) or jobs < 1:
+            raise ValueError(f"local launcher: jobs={jobs!r}; expected an integer >= 1")
+        self.jobs = jobs
+
+    def run(self, fn: Callable, jobs: Sequence[Any]) -> Iterator[tuple[Any, Outcome]]:
+        """Yield (job, fn(job) or its exception) for every job, in completion order."""
+        if self.jobs == 1:
+            yield from self._run_sequential(fn, jobs)
+        else:
+            yield from self._run_pool(fn, jobs)
+
+    @staticmethod
+    def _run_sequential(fn: Callable, jobs: Sequence[Any]) -> Iterator[tuple[Any, Outcome]]:
+        for job in jobs:
+            try:
+                outcome = fn(job)
+            except (Exception, SystemExit) as err:  # KeyboardInterrupt still stops the sweep
+                outcome = err
+            yield job, outcome
+
+    def _run_pool(self, fn: Callable, jobs: Sequence[Any]) -> Iterator[tuple[Any, Outcome]]:
+        # spawn, not fork: torch/OpenMP/MuJoCo-GL state does not survive a fork safely
+        context = multiprocessing.get_context("spawn")
+        pool = concurrent.futures.ProcessPoolExecutor(max_workers=min(self.jobs, max(1, len(jobs))),
+                                                      mp_context=context)
+        try:
+            futures = {pool.submit(call_capturing, fn, job): job for job in jobs}
+            for future in concurrent.futures.as_completed(futures):
+                try:
+                    outcome = _unwrap(future.result())
+                except Exception as err:  # the worker itself died (e.g. killed for memory)
+                    outcome = err
+                yield futures[future], outcome
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+# ---------------------------------------------------------------- slurm (submitit)
+
+@dataclass(frozen=True)
+class SlurmOptions:
+    """Resources per job, passed to submitit's update_parameters (partition only used on Slurm)."""
+    partition: str | None = None
+    timeout_min: int = 24 * 60
+    cpus_per_task: int = 2
+    gpus_per_node: int = 0
+    mem_gb: int = 16
+
+    def __post_init__(self):
+        for name in ("timeout_min", "cpus_per_task", "mem_gb"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"slurm launcher: {name}={value!r}; expected an integer >= 1")
+        if not isinstance(self.gpus_per_node, int) or self.gpus_per_node < 0:
+            raise ValueError(f"slurm launcher: gpus_per_node={self.gpus_per_node!r}; expected an integer >= 0")
+
+    def executor_parameters(self) -> dict:
+        params = {k: v for k, v in asdict(self).items() if k != "partition"}
+        if self.partition:
+            params["slurm_partition"] = self.partition  # the slurm_ prefix: other executors ignore it
+        return params
+
+
+def _import_submitit():
+    try:
+        import submitit
+    except ImportError:
+        raise ImportError("the slurm launcher needs submitit, which is not installed: "
+                          "pip install -e .[slurm]") from None
+    return submitit
+
+
+@LAUNCHERS.register("slurm")
+class SlurmLauncher:
+    """Submit jobs through submitit.AutoExecutor: a Slurm job array, or local subprocesses with cluster="local".
+
+    folder: where submitit keeps pickles and logs (%j is the job id).
+    cluster: None picks Slurm when available, "slurm" requires it, "local" runs real subprocesses
+        on this machine (submitit's LocalExecutor, for testing the whole path without a cluster).
+    array_parallelism: at most this many array tasks run at once on the cluster.
+    poll_s: seconds between completion checks.
+    extra_parameters: more update_parameters keys, e.g. {"slurm_account": "abc"}.
+    The remaining keyword arguments are the SlurmOptions fields.
+    """
+
+    def __init__(self, folder: str | Path = "runs/submitit/%j", cluster: str | None = None,
+                 array_parallelism: int = 64, poll_s: float = 10.0, extra_parameters: dict | None = None,
+                 name: str = "mindmap", **options):
+        if cluster not in (None, "slurm", "local"):
+            raise ValueError(f"slurm launcher: cluster={cluster!r}; expected None, 'slurm' or 'local'")
+        unknown = sorted(set(options) - set(SlurmOptions.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"slurm launcher: unknown options {unknown}; allowed: folder, cluster, "
+                             f"array_parallelism, poll_s, extra_parameters, name, "
+                             f"{', '.join(SlurmOptions.__dataclass_fields__)}")
+        self.options = SlurmOptions(**options)
+        self.folder, self.cluster, self.name = str(folder), cluster, name
+        self.array_parallelism, self.poll_s = array_parallelism, poll_s
+        self.extra_parameters = dict(extra_parameters or {})
+
+    def make_executor(self):
+        """The configured submitit executor (exposed so a user can inspect or tweak it)."""
+        submitit = _import_submitit()
+        executor = submitit.AutoExecutor(folder=self.folder, cluster=self.cluster)
+        executor.update_parameters(name=self.name, slurm_array_parallelism=self.array_parallelism,
+                                   **self.options.executor_parameters(), **self.extra_parameters)
+        return executor
+
+    def run(self, fn: Callable, jobs: Sequence[Any]) -> Iterator[tuple[Any, Outcome]]:
+        """Submit all jobs as one array, then yield (job, outcome) as each finishes."""
+        jobs = list(jobs)
+        if not jobs:
+            return
+        executor = self.make_executor()
+        submitted = executor.map_array(call_capturing, [fn] * len(jobs), jobs)
+        pending = dict(enumerate(submitted))
+        print(f"submitted {len(jobs)} job(s) to {executor.cluster}; logs in {self.folder}", file=sys.stderr)
+        try:
+            while pending:
+                for index in [i for i, j in pending.items() if j.done()]:
+                    yield jobs[index], self._outcome(pending.pop(index))
+                if pending:
+                    time.sleep(self.poll_s)
+        finally:
+            for job in pending.values():  # closed early: do not leave orphaned jobs behind
+                try:
+                    job.cancel(check=False)
+                except Exception:  # cancelling is best effort; the sweep can resume anyway
+                    pass
+
+    @staticmethod
+    def _outcome(job) -> Outcome:
+        try:
+            return _unwrap(job.result())
+        except Exception as err:  # the job never returned: timeout, preemption, out of memory
+            return err

@@ -1,0 +1,86 @@
+"""Panda on a table with absolute world-frame OSC: the arm half of the TaskEnv (state <-> action).
+
+State/action: one end effector = robosuite's grip site (between the fingertips), world metres, w-x-y-z;
+closedness = the COMMANDED gripper state in [0, 1] (1 = closed; what the policy predicts, as in the
+reference), and a keypose is reached only once the fingers have stopped moving.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mindmap.sim.api import Keypose
+from mindmap.sim.robosuite_env import RobosuiteTaskEnv, quat_wxyz_from_mat, rotvec_from_quat_wxyz
+
+TABLE_SIZE = (0.8, 1.0, 0.05)          # metres (x, y, thickness)
+TABLE_OFFSET = (0.0, 0.0, 0.8)         # table top at z = 0.8 m
+TABLE_TOP = TABLE_OFFSET[2]
+
+# gripper pointing straight down (grip-site z axis = world -z), fingers closing along world y
+DOWN_QUAT = quat_wxyz_from_mat(np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]))
+
+
+def yaw_down_quat(yaw: float) -> np.ndarray:
+    """Gripper pointing down, rotated by `yaw` (radians) about world z."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return quat_wxyz_from_mat(rz @ np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]))
+
+
+class PandaTaskEnv(RobosuiteTaskEnv):
+    robot = "Panda"
+    ego_camera = "robot0_eye_in_hand"
+    external_camera = "agentview"
+    pos_tol = 0.001
+    rot_tol_deg = 1.0
+    finger_speed_tol = 0.01             # rad/s or m/s: fingers count as settled below this
+
+    def controller_config(self) -> dict:
+        from robosuite.controllers import load_composite_controller_config
+        cfg = load_composite_controller_config(controller=None, robot="Panda")
+        cfg["body_parts"]["right"]["input_type"] = "absolute"   # targets, not deltas
+        cfg["body_parts"]["right"]["input_ref_frame"] = "world"
+        return cfg
+
+    def build_arena(self):
+        from robosuite.models.arenas import TableArena
+        robot_model = self.rs.robots[0].robot_model
+        robot_model.set_base_xpos(robot_model.base_xpos_offset["table"](TABLE_SIZE[0]))
+        arena = TableArena(table_full_size=TABLE_SIZE, table_friction=(1.0, 5e-3, 1e-4), table_offset=TABLE_OFFSET)
+        arena.set_origin([0, 0, 0])
+        return arena
+
+    def on_reset(self) -> None:
+        self._closedness = 0.0
+        robot = self.rs.robots[0]
+        self._eef_site = robot.eef_site_id["right"]
+        self._finger_qvel = np.asarray(robot._ref_gripper_joint_vel_indexes["right"])
+
+    def robot_state(self) -> Keypose:
+        d = self.sim.data
+        return Keypose(pos=np.array(d.site_xpos[self._eef_site])[None],
+                       quat=quat_wxyz_from_mat(d.site_xmat[self._eef_site])[None],
+                       closedness=np.array([self._closedness]), head_yaw=0.0)
+
+    def action_for(self, target: Keypose) -> np.ndarray:
+        self._closedness = float(np.clip(target.closedness[0], 0.0, 1.0))
+        grip = 1.0 if self._closedness >= 0.5 else -1.0   # robosuite: -1 open, +1 close
+        return np.concatenate([target.pos[0], rotvec_from_quat_wxyz(target.quat[0]), [grip]])
+
+    def grippers_settled(self) -> bool:
+        return bool(np.all(np.abs(self.sim.data.qvel[self._finger_qvel]) < self.finger_speed_tol))
+
+    def finger_opening(self) -> float:
+        """Distance between the two finger joints' positions (metres; ~0.08 open, 0 closed empty)."""
+        robot = self.rs.robots[0]
+        q = self.sim.data.qpos[robot._ref_gripper_joint_pos_indexes["right"]]
+        return float(q[0] - q[1])
+
+    def eef_pos(self) -> np.ndarray:
+        return np.array(self.sim.data.site_xpos[self._eef_site])
+
+    def gripper_geom_names(self) -> list[str]:
+        g = self.rs.robots[0].gripper["right"]
+        return list(g.important_geoms["left_fingerpad"]) + list(g.important_geoms["right_fingerpad"])
+
+    def is_grasping(self, mj_obj) -> bool:
+        return bool(self.rs._check_grasp(gripper=self.rs.robots[0].gripper["right"], object_geoms=mj_obj))

@@ -1,0 +1,372 @@
+"""Shared robosuite/MuJoCo infrastructure for every task: rendering, numba guard, a TaskEnv base class.
+
+Frames and units follow mindmap.sim.api: world metres (z up), quaternions w-x-y-z, cameras in OpenCV
+axes (x right, y down, z forward) with `cam_to_world` mapping camera to world coordinates, images with
+row 0 at the top (robosuite's upside-down OpenGL buffers are flipped here), depth = metric z-depth.
+
+How to build a task on it (the humanoid engineer: subclass `RobosuiteTaskEnv`)
+------------------------------------------------------------------------------
+Class attributes to set:
+  robot            robosuite robot name ("Panda", "GR1FixedLowerBody")
+  ego_camera       MuJoCo camera name of the policy's view ("robot0_eye_in_hand", "robot0_robotview")
+  external_camera  a fixed, table-facing camera (arena cameras such as "agentview", or one you add)
+  pos_tol, rot_tol_deg, yaw_tol_deg, closed_tol   keypose-reached tolerances (metres, degrees, [0,1])
+Methods to override (all receive/return world-frame quantities):
+  controller_config()          robosuite composite controller config (absolute targets, world frame)
+  build_arena()                a robosuite Arena; also place the robot base (self.rs.robots[0].robot_model)
+  build_objects()              list of robosuite MujocoObjects (free joint = movable, joints=None = fixed)
+  place_objects(rng)           set the episode's randomisation (qpos of free joints, model.body_pos of fixed
+                               bodies); called inside every reset after the robot is reset; rng is seeded
+  cue_body_names()             names of the bodies forming the memory cue THIS episode (for cue_mask)
+  robot_state(), action_for(target)   state <-> robosuite action (the arm version is in mindmap.sim.arm.panda)
+  success(), failure_reason()
+  needs_hard_reset(seed)       True only when the MJCF itself must change (default False: resets are soft)
+Everything else (reset(seed), render_ego/render_external -> api.CameraFrame with masks, step_toward,
+reached, close) is generic. Rendering happens only when render_* is called: robosuite's camera
+observations are disabled, so env.step is physics only.
+
+Numba guard (PLATFORM.md): robosuite's numba helpers must not be COMPILED after a GL context exists,
+otherwise depth/RGB come back corrupt on a cold numba cache. The base class builds the simulator without
+a renderer, steps it (compiling or loading the helpers), and only then creates the offscreen context.
+A robot first seen after a GL context already exists in this process is warmed in a subprocess, which
+fills numba's on-disk cache (this process then only loads, which is safe).
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede any mujoco import
+
+import subprocess
+import sys
+
+import numpy as np
+
+from mindmap.sim.api import CameraFrame, Keypose, TaskSpec
+
+_WARMED_ROBOTS: set[str] = set()
+_GL_CREATED = False
+
+
+# ---------------------------------------------------------------- rotations (w-x-y-z)
+
+def quat_wxyz_from_mat(mat: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+    x, y, z, w = Rotation.from_matrix(np.asarray(mat, dtype=np.float64).reshape(3, 3)).as_quat()
+    q = np.array([w, x, y, z])
+    return q if q[0] >= 0 else -q  # canonical hemisphere: stored quaternions compare easily
+
+
+def mat_from_quat_wxyz(q: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+    w, x, y, z = np.asarray(q, dtype=np.float64)
+    return Rotation.from_quat([x, y, z, w]).as_matrix()
+
+
+def rotvec_from_quat_wxyz(q: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+    w, x, y, z = np.asarray(q, dtype=np.float64)
+    return Rotation.from_quat([x, y, z, w]).as_rotvec()
+
+
+def angle_between_deg(q1: np.ndarray, q2: np.ndarray) -> float:
+    """Geodesic angle between two w-x-y-z quaternions, degrees."""
+    d = abs(float(np.dot(q1 / np.linalg.norm(q1), q2 / np.linalg.norm(q2))))
+    return float(np.degrees(2.0 * np.arccos(min(1.0, d))))
+
+
+# ---------------------------------------------------------------- rendering
+
+def apply_render_flags(sim) -> None:
+    """Shadows and reflections off (2x cheaper on llvmpipe); call after every (re)created context."""
+    import mujoco
+    scn = sim._render_context_offscreen.scn
+    scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+    scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+
+
+def ensure_render_context(sim) -> None:
+    """Create the offscreen context if missing (first use, after a hard reset) and apply the flags."""
+    global _GL_CREATED
+    if sim._render_context_offscreen is None:
+        from robosuite.utils.binding_utils import MjRenderContextOffscreen
+        MjRenderContextOffscreen(sim, device_id=-1)  # registers itself with sim
+        _GL_CREATED = True
+    apply_render_flags(sim)
+
+
+def render_camera(sim, camera: str, size: int, robot_geoms: np.ndarray, cue_geoms: np.ndarray) -> CameraFrame:
+    """Render `camera` at size x size into a CameraFrame (flipped upright, metric depth, OpenCV pose).
+
+    robot_geoms / cue_geoms: bool lookup arrays over geom ids (True = that geom belongs to the robot / cue).
+    """
+    import mujoco
+    from robosuite.utils import camera_utils as cu
+    ensure_render_context(sim)
+    rgb, depth = sim.render(width=size, height=size, camera_name=camera, depth=True)
+    seg = sim.render(width=size, height=size, camera_name=camera, segmentation=True)
+    rgb, depth, seg = rgb[::-1], depth[::-1], seg[::-1]  # OpenGL row 0 is the bottom
+    depth = cu.get_real_depth_map(sim, depth).astype(np.float32)
+    is_geom = seg[..., 0] == int(mujoco.mjtObj.mjOBJ_GEOM)
+    ids = np.where(is_geom, seg[..., 1], -1)
+    robot_mask = np.where(ids >= 0, robot_geoms[np.clip(ids, 0, None)], False)
+    cue_mask = np.where(ids >= 0, cue_geoms[np.clip(ids, 0, None)], False)
+    return CameraFrame(
+        rgb=np.ascontiguousarray(rgb, dtype=np.uint8),
+        depth=np.ascontiguousarray(depth),
+        intrinsics=np.asarray(cu.get_camera_intrinsic_matrix(sim, camera, size, size), dtype=np.float64),
+        cam_to_world=np.asarray(cu.get_camera_extrinsic_matrix(sim, camera), dtype=np.float64),
+        robot_mask=np.ascontiguousarray(robot_mask, dtype=bool),
+        cue_mask=np.ascontiguousarray(cue_mask, dtype=bool),
+    )
+
+
+def geoms_of_bodies(model, body_ids: set[int]) -> np.ndarray:
+    """Bool array over geom ids: True where the geom's body is in body_ids (give descendants too)."""
+    return np.isin(np.asarray(model.geom_bodyid), np.fromiter(body_ids, dtype=np.int64, count=len(body_ids)))
+
+
+def subtree_bodies(model, roots: list[int]) -> set[int]:
+    """The given bodies and all their descendants (model.body_parentid walks up)."""
+    parent = np.asarray(model.body_parentid)
+    out = set(roots)
+    changed = True
+    while changed:  # bodies are few (<200): fixed-point iteration is enough
+        changed = False
+        for b in range(len(parent)):
+            if b not in out and int(parent[b]) in out:
+                out.add(b)
+                changed = True
+    return out
+
+
+# ---------------------------------------------------------------- the robosuite environment wrapper
+
+def _manipulation_env_class():
+    from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
+    from robosuite.models.tasks import ManipulationTask
+
+    class MindmapScene(ManipulationEnv):
+        """A robosuite env whose scene and randomisation come from a RobosuiteTaskEnv (`task`)."""
+
+        def __init__(self, task, **kwargs):
+            self._task = task
+            super().__init__(**kwargs)
+
+        def _load_model(self):
+            super()._load_model()
+            arena = self._task.build_arena_for(self)
+            self._task_objects = self._task.build_objects()
+            self.model = ManipulationTask(mujoco_arena=arena,
+                                          mujoco_robots=[r.robot_model for r in self.robots],
+                                          mujoco_objects=self._task_objects)
+
+        def _reset_internal(self):
+            super()._reset_internal()
+            self._task.place_objects(self._task.rng)
+            self.sim.forward()
+
+        def reward(self, action=None):
+            return 0.0
+
+        def _check_success(self):
+            return False
+
+    return MindmapScene
+
+
+class RobosuiteTaskEnv:
+    """Generic TaskEnv over a robosuite ManipulationEnv; see the module docstring for what to override."""
+
+    robot: str = "Panda"
+    ego_camera: str = "robot0_eye_in_hand"
+    external_camera: str = "agentview"
+    pos_tol: float = 0.001          # metres
+    rot_tol_deg: float = 1.0        # degrees
+    yaw_tol_deg: float = 1.0        # degrees (head yaw, humanoid)
+    closed_tol: float = 0.2         # closedness units
+    control_freq: int = 20          # Hz
+    settle_steps: int = 5           # physics-only control steps after placing objects
+
+    def __init__(self, spec: TaskSpec, task_cfg, render: bool = True):
+        self.spec = spec
+        self.cfg = task_cfg
+        self.image_size = int(task_cfg.image_size)
+        self.rng = np.random.default_rng(0)
+        self.seed: int | None = None
+        self.steps = 0  # control steps since reset
+        Scene = _manipulation_env_class()
+        self.rs = Scene(self, robots=self.robot, controller_configs=self.controller_config(),
+                        initialization_noise=None, use_camera_obs=False, has_renderer=False,
+                        has_offscreen_renderer=False, hard_reset=False, ignore_done=True,
+                        control_freq=self.control_freq, horizon=10_000, renderer="mujoco")
+        self._disable_observables()
+        self.sim = self.rs.sim
+        self._warm_numba(in_process=not render or not _GL_CREATED)
+        self._robot_geoms = self._compute_robot_geoms()
+        self._cue_geoms = np.zeros(self.sim.model.ngeom, dtype=bool)
+        if render:
+            self.rs.has_offscreen_renderer = True  # robosuite may now (re)create contexts on hard resets
+            ensure_render_context(self.sim)
+
+    # ------------------------------------------------------------ hooks (override)
+
+    def controller_config(self) -> dict:
+        raise NotImplementedError
+
+    def build_arena(self):
+        raise NotImplementedError
+
+    def build_arena_for(self, rs_env):
+        self.rs = rs_env  # build_arena may need self.rs.robots (base placement) during construction
+        return self.build_arena()
+
+    def build_objects(self) -> list:
+        return []
+
+    def place_objects(self, rng: np.random.Generator) -> None:
+        pass
+
+    def cue_body_names(self) -> list[str]:
+        return []
+
+    def robot_state(self) -> Keypose:
+        raise NotImplementedError
+
+    def action_for(self, target: Keypose) -> np.ndarray:
+        raise NotImplementedError
+
+    def success(self) -> bool:
+        raise NotImplementedError
+
+    def failure_reason(self) -> str | None:
+        return None
+
+    def needs_hard_reset(self, seed: int) -> bool:
+        return False
+
+    def robot_body_prefixes(self) -> tuple[str, ...]:
+        """Body-name prefixes of the robot (arm, gripper/hands, base) for robot_mask."""
+        return ("robot0_", "gripper0_", "mobilebase0_", "fixed_mount0_")
+
+    # ------------------------------------------------------------ generic TaskEnv
+
+    def reset(self, seed: int) -> None:
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.rs.hard_reset = self.needs_hard_reset(self.seed)
+        self.rs.reset()  # calls place_objects(self.rng) inside
+        self.sim = self.rs.sim
+        if self.rs.hard_reset:
+            ensure_render_context(self.sim)  # a new sim: new context, flags re-applied
+            self._robot_geoms = self._compute_robot_geoms()
+        self.steps = 0
+        self.on_reset()
+        self._settle()
+        self._cue_geoms = self._compute_cue_geoms()
+
+    def on_reset(self) -> None:
+        """Per-episode state of subclasses (commanded gripper etc.); called before settling."""
+
+    def _settle(self) -> None:
+        hold = self.robot_state()
+        for _ in range(self.settle_steps):  # let placed objects come to rest; not counted as steps
+            self.rs.step(self.action_for(hold))
+
+    def render_ego(self) -> CameraFrame:
+        return render_camera(self.sim, self.ego_camera, self.image_size, self._robot_geoms, self._cue_geoms)
+
+    def render_external(self) -> CameraFrame:
+        return render_camera(self.sim, self.external_camera, self.image_size, self._robot_geoms, self._cue_geoms)
+
+    def step_toward(self, target: Keypose) -> None:
+        self.rs.step(self.action_for(target))
+        self.steps += 1
+
+    def reached(self, target: Keypose) -> bool:
+        s = self.robot_state()
+        for e in range(len(target.pos)):
+            if np.linalg.norm(s.pos[e] - target.pos[e]) > self.pos_tol:
+                return False
+            if angle_between_deg(s.quat[e], target.quat[e]) > self.rot_tol_deg:
+                return False
+            if abs(float(s.closedness[e]) - float(target.closedness[e])) > self.closed_tol:
+                return False
+        if self.spec.has_head:
+            dyaw = (s.head_yaw - target.head_yaw + np.pi) % (2 * np.pi) - np.pi
+            if abs(np.degrees(dyaw)) > self.yaw_tol_deg:
+                return False
+        return self.grippers_settled()
+
+    def grippers_settled(self) -> bool:
+        return True
+
+    def close(self) -> None:
+        try:
+            self.rs.close()
+        except Exception:  # robosuite's close can fail on a half-built env; nothing to keep
+            pass
+
+    # ------------------------------------------------------------ helpers for subclasses
+
+    def body_id(self, name: str) -> int:
+        return self.sim.model.body_name2id(name)
+
+    def body_pos(self, name: str) -> np.ndarray:
+        return np.array(self.sim.data.body_xpos[self.body_id(name)])
+
+    def body_quat(self, name: str) -> np.ndarray:
+        return np.array(self.sim.data.body_xquat[self.body_id(name)])  # MuJoCo stores w-x-y-z
+
+    def set_free_pose(self, mj_obj, pos, quat_wxyz=(1.0, 0.0, 0.0, 0.0)) -> None:
+        self.sim.data.set_joint_qpos(mj_obj.joints[0], np.concatenate([np.asarray(pos, float),
+                                                                        np.asarray(quat_wxyz, float)]))
+
+    def _disable_observables(self) -> None:
+        for name in list(self.rs._observables):  # proprio sensors cost ms per step; state is read directly
+            self.rs.modify_observable(name, "enabled", False)
+            self.rs.modify_observable(name, "active", False)
+
+    def _compute_robot_geoms(self) -> np.ndarray:
+        model = self.sim.model
+        prefixes = self.robot_body_prefixes()
+        roots = [b for b in range(model.nbody) if (model.body_id2name(b) or "").startswith(prefixes)]
+        return geoms_of_bodies(model._model, subtree_bodies(model._model, roots))
+
+    def _compute_cue_geoms(self) -> np.ndarray:
+        model = self.sim.model
+        roots = [model.body_name2id(n) for n in self.cue_body_names()]
+        if not roots:
+            return np.zeros(model.ngeom, dtype=bool)
+        return geoms_of_bodies(model._model, subtree_bodies(model._model, roots))
+
+    def _warm_numba(self, in_process: bool) -> None:
+        """Compile/load robosuite's numba helpers before any GL context (see module docstring)."""
+        import numba
+        if numba.config.DISABLE_JIT or self.robot in _WARMED_ROBOTS:
+            return
+        if not in_process:  # compiling here would corrupt rendering: fill the disk cache from a subprocess
+            code = ("import sys; from mindmap.sim.robosuite_env import warm_task_main; "
+                    f"warm_task_main({self.spec.name!r})")
+            subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ),
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        else:
+            self.rs.reset()
+            hold = self.robot_state()
+            for _ in range(3):
+                self.rs.step(self.action_for(hold))
+        _WARMED_ROBOTS.add(self.robot)
+
+
+def warm_task_main(task_name: str) -> None:
+    """Subprocess entry: build the task without a renderer and step it (fills numba's disk cache).
+
+    Task modules expose their env class as ENV_CLASS (constructed as ENV_CLASS(spec, task_cfg, render=False)).
+    """
+    import importlib
+    from mindmap.config import TaskConfig
+    from mindmap.sim import get_task
+    spec = get_task(task_name)
+    module = importlib.import_module(spec.make_env.__qualname__.rsplit(".", 1)[0])
+    env = module.ENV_CLASS(spec, TaskConfig(name=task_name, image_size=64), render=False)
+    env.close()

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import concurrent.futures
 import multiprocessing
+import pickle
+import shutil
 import sys
 import time
 import traceback
@@ -53,9 +55,8 @@ def call_capturing(fn: Callable, job: Any) -> Any:
     except (Exception, SystemExit) as err:  # a job's sys.exit() is its failure, not the worker's
         text = traceback.format_exc()
         try:
-            import pickle
-            pickle.dumps(err)
-        except Exception:  # unpicklable exception: send its text instead
+            pickle.loads(pickle.dumps(err))  # some exceptions pickle but cannot be rebuilt
+        except Exception:  # then send its type name and message instead
             err = JobError(f"{type(err).__name__}: {err}")
         return _Failure(err, text)
 
@@ -152,15 +153,16 @@ class SlurmLauncher:
     """Submit jobs through submitit.AutoExecutor: a Slurm job array, or local subprocesses with cluster="local".
 
     folder: where submitit keeps pickles and logs (%j is the job id).
-    cluster: None picks Slurm when available, "slurm" requires it, "local" runs real subprocesses
-        on this machine (submitit's LocalExecutor, for testing the whole path without a cluster).
+    cluster: "slurm" (default) requires sbatch; "local" runs real subprocesses on this machine
+        (submitit's LocalExecutor: every job at once, for testing the whole path without a cluster);
+        None lets submitit pick (Slurm when available, else local).
     array_parallelism: at most this many array tasks run at once on the cluster.
     poll_s: seconds between completion checks.
     extra_parameters: more update_parameters keys, e.g. {"slurm_account": "abc"}.
     The remaining keyword arguments are the SlurmOptions fields.
     """
 
-    def __init__(self, folder: str | Path = "runs/submitit/%j", cluster: str | None = None,
+    def __init__(self, folder: str | Path = "runs/submitit/%j", cluster: str | None = "slurm",
                  array_parallelism: int = 64, poll_s: float = 10.0, extra_parameters: dict | None = None,
                  name: str = "mindmap", **options):
         if cluster not in (None, "slurm", "local"):
@@ -178,6 +180,9 @@ class SlurmLauncher:
     def make_executor(self):
         """The configured submitit executor (exposed so a user can inspect or tweak it)."""
         submitit = _import_submitit()
+        if self.cluster == "slurm" and shutil.which("sbatch") is None:
+            raise RuntimeError("slurm launcher: sbatch not found on PATH; run the sweep on a Slurm login node, "
+                               "or use cluster='local' to run the same jobs as local subprocesses")
         executor = submitit.AutoExecutor(folder=self.folder, cluster=self.cluster)
         executor.update_parameters(name=self.name, slurm_array_parallelism=self.array_parallelism,
                                    **self.options.executor_parameters(), **self.extra_parameters)
@@ -211,3 +216,41 @@ class SlurmLauncher:
             return _unwrap(job.result())
         except Exception as err:  # the job never returned: timeout, preemption, out of memory
             return err
+
+
+# ---------------------------------------------------------------- from the command line
+
+_OPTION_TYPES = {"folder": str, "cluster": str, "array_parallelism": int, "poll_s": float, "name": str,
+                 "partition": str, "timeout_min": int, "cpus_per_task": int, "gpus_per_node": int, "mem_gb": int}
+
+
+def parse_launcher_options(items: Sequence[str]) -> dict:
+    """`["partition=gpu", "timeout_min=120"]` -> typed keyword arguments for the slurm launcher."""
+    options = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or key not in _OPTION_TYPES:
+            raise ValueError(f"launcher option {item!r}: expected KEY=VALUE with KEY one of "
+                             f"{', '.join(_OPTION_TYPES)}")
+        try:
+            options[key] = _OPTION_TYPES[key](text)
+        except ValueError:
+            raise ValueError(f"launcher option {item!r}: expected {_OPTION_TYPES[key].__name__}") from None
+    return options
+
+
+def make_launcher(name: str, jobs: int = 1, options: Sequence[str] = ()):
+    """The launcher a sweep CLI asks for: `--launcher NAME --jobs N --launcher-opt KEY=VALUE ...`.
+
+    local: jobs processes (no options). slurm: options are SlurmLauncher keywords; jobs > 1 caps
+    how many array tasks run at once (array_parallelism) unless that option is given.
+    """
+    launcher_cls = LAUNCHERS.get(name)
+    kwargs = parse_launcher_options(options)
+    if launcher_cls is LocalLauncher:
+        if kwargs:
+            raise ValueError(f"the local launcher takes no options (got {sorted(kwargs)}); use --jobs N")
+        return LocalLauncher(jobs=jobs)
+    if launcher_cls is SlurmLauncher and jobs > 1:
+        kwargs.setdefault("array_parallelism", jobs)
+    return launcher_cls(**kwargs)

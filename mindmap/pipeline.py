@@ -8,22 +8,12 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import subprocess
 import time
-import traceback
 from pathlib import Path
 
 from mindmap.config import ExperimentConfig, from_json, save_config, stage_hash
 
 DONE = "DONE.json"  # a stage directory is finished when this file exists
-
-
-def _git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              cwd=Path(__file__).parent, timeout=10).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -92,22 +82,22 @@ def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict
 
 def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
     """All four stages of one run; returns its runs.csv row."""
+    from mindmap.results import git_commit, run_row
     evaluation = eval_stage(cfg, root, progress)
     training = json.loads((stage_dir(cfg, root, "train") / DONE).read_text())
-    return {"task": cfg.task.name, "variant": cfg.variant, "seed": cfg.seed,
-            "episodes": evaluation["episodes"], "successes": evaluation["successes"],
-            "success_rate": evaluation["successes"] / max(evaluation["episodes"], 1),
-            "train_time_s": round(training["wall_s"], 1), "eval_time_s": round(evaluation["wall_s"], 1),
-            "config_hash": stage_hash(cfg, "eval"), "git_commit": _git_commit(), "status": "ok", "error": ""}
+    return run_row(cfg.task.name, cfg.variant, cfg.seed, episodes=evaluation["episodes"],
+                   successes=evaluation["successes"], train_time_s=round(training["wall_s"], 1),
+                   eval_time_s=round(evaluation["wall_s"], 1), config_hash=stage_hash(cfg, "eval"),
+                   git_commit=git_commit(Path(__file__).parent))
 
 
-def run_job(cfg_json: str, root: str) -> dict:
-    """Launcher entry point (picklable: plain strings in, a row out)."""
+def run_job(job: tuple[str, str]) -> dict:
+    """Launcher entry point (picklable): (config JSON, cache root) -> runs.csv row."""
+    cfg_json, root = job
     return run_experiment(from_json(cfg_json), Path(root))
 
 
 def failed_row(cfg: ExperimentConfig, error: BaseException) -> dict:
-    last = traceback.format_exception_only(type(error), error)[-1].strip()
-    return {"task": cfg.task.name, "variant": cfg.variant, "seed": cfg.seed, "episodes": 0, "successes": 0,
-            "success_rate": 0.0, "train_time_s": 0.0, "eval_time_s": 0.0, "config_hash": stage_hash(cfg, "eval"),
-            "git_commit": _git_commit(), "status": "failed", "error": last[:300]}
+    from mindmap.results import git_commit, run_row
+    return run_row(cfg.task.name, cfg.variant, cfg.seed, config_hash=stage_hash(cfg, "eval"),
+                   git_commit=git_commit(Path(__file__).parent), error=error)

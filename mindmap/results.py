@@ -82,7 +82,8 @@ def validate_row(row: dict) -> dict:
     unknown = sorted(set(row) - set(COLUMNS))
     missing = [c for c in COLUMNS if c not in row]
     if unknown or missing:
-        parts = ([f"unknown columns {unknown}"] if unknown else []) + ([f"missing columns {missing}"] if missing else [])
+        parts = [f"unknown columns {unknown}"] if unknown else []
+        parts += [f"missing columns {missing}"] if missing else []
         raise ValueError(f"runs.csv row: {'; '.join(parts)}; allowed columns: {', '.join(COLUMNS)}")
     typed = {c: _parse(c, row[c]) for c in COLUMNS}
     if typed["status"] not in STATUSES:
@@ -176,11 +177,20 @@ def append_run(csv_path: str | Path, row: dict) -> dict:
     new = validate_row(row)
     path = Path(csv_path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with _locked(path):
+    with _locked(path) as exclusive:
+        if exclusive:  # without the lock a live writer's tmp file might be among them
+            _remove_stale_tmp(path)
         rows = [r for r in read_runs(path) if run_key(r) != run_key(new)]
         rows.append(new)
-        _atomic_write_text(path, _csv_text(rows))
+        atomic_write_text(path, _csv_text(rows))
     return new
+
+
+def _remove_stale_tmp(path: Path) -> None:
+    """Delete tmp files of writers killed before their os.replace (safe: we hold the lock)."""
+    for tmp in path.parent.glob(f".{path.name}.*.tmp"):
+        with contextlib.suppress(OSError):
+            tmp.unlink()
 
 
 def _csv_text(rows: list[dict]) -> str:
@@ -192,9 +202,9 @@ def _csv_text(rows: list[dict]) -> str:
     return buffer.getvalue()
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_text(path: str | Path, text: str) -> None:
     """Write `text` to `path` via tmp file + fsync + os.replace; never a half-written `path`."""
-    _atomic_write_bytes(path, text.encode("utf-8"))
+    _atomic_write_bytes(Path(path), text.encode("utf-8"))
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -228,21 +238,21 @@ def _locked(path: Path):
     """Exclusive advisory lock on `.<csv>.lock` so concurrent writers never drop each other's rows.
 
     The sweep driver is normally the only writer; where locking is unsupported (Windows, some
-    NFS mounts) this degrades to no lock rather than failing the sweep.
+    NFS mounts) this degrades to no lock rather than failing the sweep. Yields whether it is held.
     """
     try:
         import fcntl
     except ImportError:
-        yield
+        yield False
         return
     with open(path.with_name(f".{path.name}.lock"), "a") as lock:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX)
         except OSError:
-            yield
+            yield False
             return
         try:
-            yield
+            yield True
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
@@ -433,7 +443,7 @@ def write_table_md(rows: list[dict], path: str | Path, variants: list[str] | Non
     """Write the paper-style markdown table of `rows` to `path` atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write_text(path, table_markdown(rows, variants, tasks, title))
+    atomic_write_text(path, table_markdown(rows, variants, tasks, title))
     return path
 
 
@@ -456,18 +466,21 @@ def plot_success(rows: list[dict], path: str | Path, variants: list[str] | None 
     for i, variant in enumerate(table.variants):
         xs, heights, low, high = [], [], [], []
         for j, task in enumerate(table.tasks):
-            cell = table.cells[(variant, task)]
-            if not cell.episodes:
+            x, cell = j - 0.4 + width * (i + 0.5), table.cells[(variant, task)]
+            if not cell.episodes:  # no finished run: mark the gap instead of a silent hole
+                ax.text(x, 1, "n/a", ha="center", va="bottom", fontsize=7, color="grey", rotation=90)
                 continue
             rate, (lo, hi) = cell.pooled_rate, cell.wilson
-            xs.append(j - 0.4 + width * (i + 0.5))
+            xs.append(x)
             heights.append(100 * rate)
             low.append(100 * max(0.0, rate - lo))
             high.append(100 * max(0.0, hi - rate))
-        bars = ax.bar(xs, heights, width * 0.92, yerr=[low, high], capsize=3, label=variant)
-        ax.bar_label(bars, labels=[f"{h:.0f}" for h in heights], padding=2, fontsize=7)
+            # value above the error bar, where it cannot collide with the bar or the whisker
+            ax.text(x, 100 * hi + 1.5, f"{100 * rate:.0f}", ha="center", va="bottom", fontsize=7)
+        ax.bar(xs, heights, width * 0.92, yerr=[low, high], capsize=3, label=variant, color=f"C{i}")
     ax.set_xticks(range(len(table.tasks)), [task_title(t) for t in table.tasks])
-    ax.set_ylim(0, 110)
+    ax.set_xlim(-0.5, len(table.tasks) - 0.5)
+    ax.set_ylim(0, 112)
     ax.set_ylabel("success rate (%)")
     ax.set_title(f"{title} (error bars: Wilson 95 % on pooled episodes)", fontsize=10)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
@@ -485,9 +498,9 @@ def plot_success(rows: list[dict], path: str | Path, variants: list[str] | None 
 def write_outputs(csv_path: str | Path, variants: list[str] | None = None,
                   tasks: list[str] | None = None) -> tuple[Path, Path]:
     """(Re)write table.md and success.png beside `csv_path`; return their paths."""
-    csv_path = Path(csv_path)
+    csv_path = Path(csv_path).resolve()
     rows = read_runs(csv_path)
-    title = csv_path.parent.name
+    title = csv_path.parent.name  # the sweep's name: results/<sweep>/runs.csv
     table = write_table_md(rows, csv_path.parent / "table.md", variants, tasks, title=title)
     plot = plot_success(rows, csv_path.parent / "success.png", variants, tasks, title=title)
     return table, plot

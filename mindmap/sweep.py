@@ -16,7 +16,6 @@ from pathlib import Path
 
 from mindmap.cli import add_config_arguments, load_imports, run_main
 from mindmap.config import ConfigError, ExperimentConfig, stage_hash, to_json
-from mindmap.registry import LAUNCHERS
 from mindmap.variants import build_config
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
@@ -53,6 +52,10 @@ def plan_runs(args: argparse.Namespace) -> tuple[dict, list[ExperimentConfig]]:
     return sweep, configs
 
 
+def _unique(items: list[str]) -> list[str]:
+    return list(dict.fromkeys(items))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m mindmap.sweep", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -65,7 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--cache", type=Path, default=Path("runs"),
                         help="where demos, datasets and checkpoints are cached by config hash (default runs/)")
     parser.add_argument("--launcher", default="local", help="local | slurm (default local)")
-    parser.add_argument("--jobs", type=int, default=1, help="parallel runs for the local launcher (default 1)")
+    parser.add_argument("--jobs", type=int, default=1, help="runs at a time (local processes or slurm array parallelism)")
+    parser.add_argument("--launcher-opt", dest="launcher_options", action="append", default=[], metavar="KEY=VALUE",
+                        help="slurm launcher option, repeatable: partition, timeout_min, cpus_per_task, "
+                             "gpus_per_node, mem_gb, folder, cluster=local")
     parser.add_argument("--dry-run", action="store_true", help="print one line per run and exit without work")
     return parser
 
@@ -79,25 +85,29 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{cfg.task.name:15s} {cfg.variant:18s} seed={cfg.seed}  hash={stage_hash(cfg, 'eval')}")
         print(f"{len(configs)} runs ({sweep['name']}, preset {args.preset})")
         return 0
-    return execute(sweep["name"], configs, args)
+    return execute(sweep, configs, args)
 
 
-def execute(sweep_name: str, configs: list[ExperimentConfig], args: argparse.Namespace) -> int:
+def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespace) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
-
-    import mindmap.launchers  # noqa: F401  registers the launchers
-    launcher_cls = LAUNCHERS.get(args.launcher)
+    from mindmap.launchers import make_launcher
+    try:
+        launcher = make_launcher(args.launcher, jobs=args.jobs, options=args.launcher_options)
+    except ValueError as err:  # a bad launcher option is a usage error: exit 2 before anything is written
+        raise ConfigError(str(err)) from None
+    sweep_name = sweep["name"]
+    variants, tasks = _unique([c.variant for c in configs]), _unique([c.task.name for c in configs])
     out = args.out or default_out_dir(sweep_name, args.preset)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "runs.csv"
     done = results.finished_keys(csv_path)
     todo = [c for c in configs if (c.task.name, c.variant, c.seed) not in done]
     print(f"{sweep_name}: {len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do")
-    launcher = launcher_cls(jobs=args.jobs) if args.launcher == "local" else launcher_cls()
-    jobs = [(to_json(c), str(args.cache)) for c in todo]
+    by_json = {to_json(c): c for c in todo}
+    jobs = [(cfg_json, str(args.cache)) for cfg_json in by_json]
     failures, start = [], time.time()
     for index, ((cfg_json, _), outcome) in enumerate(launcher.run(pipeline.run_job, jobs), 1):
-        cfg = next(c for c in todo if to_json(c) == cfg_json)
+        cfg = by_json[cfg_json]
         if isinstance(outcome, BaseException):
             row = pipeline.failed_row(cfg, outcome)
             failures.append(row)
@@ -108,10 +118,7 @@ def execute(sweep_name: str, configs: list[ExperimentConfig], args: argparse.Nam
         print(f"[{index}/{len(todo)}] {cfg.task.name} {cfg.variant} seed={cfg.seed}: {row['status']} "
               f"success={row['success_rate']} ({elapsed / 60:.1f} min elapsed, "
               f"~{elapsed / index * (len(todo) - index) / 60:.1f} min left)", flush=True)
-    rows = results.read_runs(csv_path)
-    if rows:
-        results.write_table_md(rows, out / "table.md")
-        results.plot_success(rows, out / "success.png")
+    results.write_outputs(csv_path, variants, tasks)
     if failures:
         print(f"{len(failures)} run(s) failed:", file=sys.stderr)
         for row in failures:

@@ -110,7 +110,8 @@ def test_rgb_patch_means_and_stride():
 
 
 def test_rgb_non_square_image():
-    f = make_extractor(FeaturesConfig(extractor="rgb", input_size=28)).extract(np.full((1, 48, 64, 3), 128, np.uint8))
+    e = make_extractor(FeaturesConfig(extractor="rgb", input_size=28))
+    f = e.extract(np.full((1, 48, 64, 3), 128, np.uint8))
     assert f.shape == (1, 2, 2, 3)
     np.testing.assert_allclose(f, 128 / 255, atol=1e-5)
 

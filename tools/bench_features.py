@@ -8,6 +8,7 @@ CPU threads = torch default unless --threads is given.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -34,14 +35,17 @@ def main(argv=None) -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     frames = np.random.default_rng(0).integers(0, 256, (args.images, 128, 128, 3), dtype=np.uint8)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {args.images} frames of 128x128")
+    # the load average tells whether other processes shared the cores during the run
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {args.images} frames of 128x128, "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for name in ("dinov2_vits14", "rgb"):
         for size in args.sizes:
             for batch in args.batches:
                 ext = make_extractor(FeaturesConfig(extractor=name, input_size=size, batch_size=batch))
                 rate = images_per_second(ext, frames, batch)
+                load = os.getloadavg()[0]
                 print(f"{name:14s} input {size:3d} ({size // 14:2d}x{size // 14:<2d}) batch {batch:2d}: "
-                      f"{rate:8.1f} images/s ({1000 / rate:6.1f} ms/image)")
+                      f"{rate:8.1f} images/s ({1000 / rate:6.1f} ms/image), load {load:.1f}")
 
 
 if __name__ == "__main__":

@@ -143,7 +143,8 @@ def convert_onnx(path: Path) -> dict[str, torch.Tensor]:
         att = p + "attention.attention."
         sd[o + "qkv.weight"] = torch.cat([linear[(i, n)] for n in ("query", "key", "value")], 0)
         sd[o + "qkv.bias"] = torch.cat([get(att + n + ".bias") for n in ("query", "key", "value")], 0)
-        sd[o + "proj.weight"], sd[o + "proj.bias"] = linear[(i, "dense")], get(p + "attention.output.dense.bias")
+        sd[o + "proj.weight"] = linear[(i, "dense")]
+        sd[o + "proj.bias"] = get(p + "attention.output.dense.bias")
         sd[o + "fc1.weight"], sd[o + "fc1.bias"] = linear[(i, "fc1")], get(p + "mlp.fc1.bias")
         sd[o + "fc2.weight"], sd[o + "fc2.bias"] = linear[(i, "fc2")], get(p + "mlp.fc2.bias")
         sd[o + "ls1"], sd[o + "ls2"] = get(p + "layer_scale1.lambda1"), get(p + "layer_scale2.lambda1")

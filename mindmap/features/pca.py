@@ -30,7 +30,10 @@ class PCA:
 
     @classmethod
     def fit(cls, features: np.ndarray, dim: int) -> "PCA":
-        """Fit on `features` (N, C) (any float dtype); float64 covariance + eigh, deterministic."""
+        """Fit on `features` (N, C) (any float dtype); float64 covariance + eigh, deterministic.
+
+        Memory is 8*N*C bytes: subsample N to ~1e5 feature pixels for a whole task's frames.
+        """
         x = np.asarray(features)
         if x.ndim != 2 or x.shape[0] < 2:
             raise ValueError(f"features: expected shape (N >= 2, C), got {x.shape}")

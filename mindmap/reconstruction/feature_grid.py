@@ -12,12 +12,14 @@ int32 in structure-of-arrays layout (3, n). Three levels, all plain numpy (no Py
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 BRICK = 8                       # voxels per brick edge
 _SHIFT = 3                      # log2(BRICK)
 _VOX_PER_BRICK = BRICK ** 3
 _MARGIN = 4                     # bricks of slack added on each side when the directory grows
 _FP16_MAX = float(np.finfo(np.float16).max)
+_TORCH = {np.dtype(np.float16): torch.float16, np.dtype(np.float32): torch.float32}
 
 # 26-neighbourhood offsets (3, 26): the candidates when a vertex's own voxel has no feature.
 _NEIGHBOURS = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
@@ -139,31 +141,57 @@ class FeatureGrid:
         self._count = need
         return ids
 
-    def fuse(self, address: np.ndarray, measured: np.ndarray, alpha: float) -> None:
-        """f <- alpha * measured + (1 - alpha) * f at distinct addresses; first observation copies.
+    def _prepare(self, table: np.ndarray):
+        """Measurements (P, F) float32 -> (float32 table, storage-dtype table, finite-row mask or
+        None when all rows are usable). Rows with NaN/inf are unusable; finite values beyond
+        float16's range are clipped. The cast uses torch: numpy's float16 cast is ~50x slower."""
+        stored = torch.from_numpy(table).to(_TORCH[self.dtype]).numpy()
+        if self.dtype == np.float16:
+            bad = ((stored.view(np.uint16) & 0x7C00) == 0x7C00).any()   # exponent all ones: inf/NaN
+        else:
+            bad = not np.isfinite(stored).all()
+        if not bad:
+            return table, stored, None
+        finite = np.isfinite(table).all(axis=1)
+        limit = _FP16_MAX if self.dtype == np.float16 else float(np.finfo(np.float32).max)
+        table = np.clip(np.nan_to_num(table, nan=0.0, posinf=limit, neginf=-limit), -limit, limit)
+        return table, torch.from_numpy(table).to(_TORCH[self.dtype]).numpy(), finite
 
-        measured: (n, F) finite values (cast to the storage dtype; clipped to float16's range).
-        """
+    def _row_view(self, array: np.ndarray) -> np.ndarray:
+        """1-D view with one opaque element per feature row: fancy indexing then copies whole rows."""
+        return array.view(np.dtype((np.void, self.feature_dim * self.dtype.itemsize))).reshape(-1)
+
+    def fuse(self, address: np.ndarray, table: np.ndarray, pixel_rows: np.ndarray, alpha: float) -> None:
+        """f <- alpha * m + (1 - alpha) * f at distinct voxel addresses, the first observation
+        copies, with m = table[pixel_rows]: table (P, F) float32, one measurement per feature pixel.
+        Entries whose measurement has NaN/inf are skipped."""
+        table, stored, finite = self._prepare(np.ascontiguousarray(table, dtype=np.float32))
+        if finite is not None:
+            usable = finite[pixel_rows]
+            address, pixel_rows = address[usable], pixel_rows[usable]
         rows = self.rows(address)
         new = rows < 0
         if new.any():
             rows[new] = self._add_rows(int(new.sum()))
             self._slots.ravel()[address[new]] = rows[new]
-        if alpha != 1.0:
-            old = ~new
-            blended = measured.astype(np.float32, copy=True)
-            blended[old] *= alpha
-            blended[old] += (1.0 - alpha) * self._feats[rows[old]].astype(np.float32)
-            measured = blended
-        if self.dtype == np.float16 and measured.dtype != np.float16:
-            measured = np.clip(measured, -_FP16_MAX, _FP16_MAX)  # no inf from float16 overflow
-        self._feats[rows] = measured
+        if alpha == 1.0:
+            # Overwrite: copy whole rows of the already-cast feature image.
+            self._row_view(self._feats)[rows] = np.take(self._row_view(stored), pixel_rows)
+            return
+        measured = np.take(table, pixel_rows, axis=0)
+        old = ~new
+        measured[old] *= alpha
+        measured[old] += (1.0 - alpha) * self.features(rows[old])
+        self._feats[rows] = torch.from_numpy(measured).to(_TORCH[self.dtype]).numpy()
 
     # ------------------------------------------------------------------ queries
 
     def features(self, rows: np.ndarray) -> np.ndarray:
         """(n, F) float32 features of rows (all >= 0)."""
-        return self._feats[rows].astype(np.float32)
+        picked = self._feats[rows]
+        if picked.dtype == np.float32:
+            return picked
+        return torch.from_numpy(picked).to(torch.float32).numpy()
 
     def nearest(self, points: np.ndarray) -> np.ndarray:
         """Row of the nearest feature voxel (by centre) to each world point (n,3), -1 when none

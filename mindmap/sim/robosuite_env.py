@@ -163,6 +163,7 @@ def _manipulation_env_class():
 
         def _reset_internal(self):
             super()._reset_internal()
+            self._task.sim = self.sim  # also during robosuite's own first reset inside __init__
             self._task.place_objects(self._task.rng)
             self.sim.forward()
 
@@ -263,7 +264,7 @@ class RobosuiteTaskEnv:
         self.steps = 0
         self.on_reset()
         self._settle()
-        self._cue_geoms = self._compute_cue_geoms()
+        self._cue_names = None  # body ids may differ after a hard reset: recompute on next render
 
     def on_reset(self) -> None:
         """Per-episode state of subclasses (commanded gripper etc.); called before settling."""
@@ -274,10 +275,18 @@ class RobosuiteTaskEnv:
             self.rs.step(self.action_for(hold))
 
     def render_ego(self) -> CameraFrame:
-        return render_camera(self.sim, self.ego_camera, self.image_size, self._robot_geoms, self._cue_geoms)
+        return render_camera(self.sim, self.ego_camera, self.image_size, self._robot_geoms, self.cue_geoms())
 
     def render_external(self) -> CameraFrame:
-        return render_camera(self.sim, self.external_camera, self.image_size, self._robot_geoms, self._cue_geoms)
+        return render_camera(self.sim, self.external_camera, self.image_size, self._robot_geoms, self.cue_geoms())
+
+    def cue_geoms(self) -> np.ndarray:
+        """Bool lookup over geom ids for the current cue; recomputed only when cue_body_names() changes."""
+        names = tuple(self.cue_body_names())
+        if names != getattr(self, "_cue_names", None):
+            self._cue_names = names
+            self._cue_geoms = self._compute_cue_geoms()
+        return self._cue_geoms
 
     def step_toward(self, target: Keypose) -> None:
         self.rs.step(self.action_for(target))
@@ -351,10 +360,7 @@ class RobosuiteTaskEnv:
             subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ),
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         else:
-            self.rs.reset()
-            hold = self.robot_state()
-            for _ in range(3):
-                self.rs.step(self.action_for(hold))
+            self.reset(0)  # reset + settle steps run the controller: numba compiles (or loads) here
         _WARMED_ROBOTS.add(self.robot)
 
 

@@ -15,15 +15,25 @@ TABLE_SIZE = (0.8, 1.0, 0.05)          # metres (x, y, thickness)
 TABLE_OFFSET = (0.0, 0.0, 0.8)         # table top at z = 0.8 m
 TABLE_TOP = TABLE_OFFSET[2]
 
-# gripper pointing straight down (grip-site z axis = world -z), fingers closing along world y
-DOWN_QUAT = quat_wxyz_from_mat(np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]))
+# robosuite's neutral Panda grip-site orientation: pointing straight down (site z = world -z),
+# site x = world y; the fingers close along world x
+DOWN_MAT = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+KP, DAMPING = 800.0, 2.0   # OSC gains: reach 1 mm / 1 deg in ~15-25 steps (defaults 150/1 overshoot, ~35)
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def yaw_down_quat(yaw: float) -> np.ndarray:
-    """Gripper pointing down, rotated by `yaw` (radians) about world z."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return quat_wxyz_from_mat(rz @ np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]))
+    """Gripper pointing down, rotated by `yaw` (radians) about world z from the neutral orientation."""
+    return quat_wxyz_from_mat(rot_z(yaw) @ DOWN_MAT)
 
 
 class PandaTaskEnv(RobosuiteTaskEnv):
@@ -39,6 +49,8 @@ class PandaTaskEnv(RobosuiteTaskEnv):
         cfg = load_composite_controller_config(controller=None, robot="Panda")
         cfg["body_parts"]["right"]["input_type"] = "absolute"   # targets, not deltas
         cfg["body_parts"]["right"]["input_ref_frame"] = "world"
+        cfg["body_parts"]["right"]["kp"] = KP
+        cfg["body_parts"]["right"]["damping_ratio"] = DAMPING
         return cfg
 
     def build_arena(self):

@@ -1,0 +1,96 @@
+"""cube_stacking: three coloured cubes at random places; stack green on red, then blue on green.
+
+The red cube stays where it was spawned, so the stack's place is random. Memory: the expert carries a
+cube with the hand pitched up ("stow" orientation, mindmap.sim.arm.expert), so the wrist camera looks
+away from the table during transport and the stack is out of view; cubes spawn at least MIN_SEP apart.
+Cue (for cue_mask / the memory check): the stack = the red cube plus the cubes already placed on it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mindmap.sim.arm.expert import PickPlaceExpert, PickPlaceStep
+from mindmap.sim.arm.panda import TABLE_TOP, PandaTaskEnv
+
+HALF = 0.025                    # cube half size, metres
+MIN_SEP = 0.22                  # minimum distance between cube centres, metres
+REGION = ((-0.22, 0.12), (-0.28, 0.28))   # x, y spawn ranges (world metres), reachable by the Panda
+ORDER = ("red", "green", "blue")          # bottom to top
+COLOURS = {"red": (0.85, 0.1, 0.1, 1), "green": (0.1, 0.75, 0.2, 1), "blue": (0.15, 0.3, 0.9, 1)}
+
+
+class CubeStackingEnv(PandaTaskEnv):
+    def build_objects(self) -> list:
+        from robosuite.models.objects import BoxObject
+        self.cubes = {c: BoxObject(name=f"cube_{c}", size=[HALF] * 3, rgba=COLOURS[c], density=300.0,
+                                   friction=(1.5, 5e-3, 1e-4)) for c in ORDER}
+        return list(self.cubes.values())
+
+    def place_objects(self, rng: np.random.Generator) -> None:
+        points = []
+        while len(points) < len(ORDER):  # rejection sampling of well-separated spawn points
+            p = np.array([rng.uniform(*REGION[0]), rng.uniform(*REGION[1])])
+            if all(np.linalg.norm(p - q) >= MIN_SEP for q in points):
+                points.append(p)
+        for colour, p in zip(ORDER, points):
+            yaw = rng.uniform(-np.pi / 6, np.pi / 6)
+            self.set_free_pose(self.cubes[colour], [p[0], p[1], TABLE_TOP + HALF + 0.001],
+                               [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        self.placed = ["red"]  # colours forming the stack so far (updated by the expert's plan)
+
+    def cube_pos(self, colour: str) -> np.ndarray:
+        return self.body_pos(self.cubes[colour].root_body)
+
+    def cube_yaw(self, colour: str) -> float:
+        w, x, y, z = self.body_quat(self.cubes[colour].root_body)
+        return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+    def cue_body_names(self) -> list[str]:
+        return [self.cubes[c].root_body for c in self.placed]
+
+    def _on_top(self, upper: str, lower: str) -> bool:
+        d = self.cube_pos(upper) - self.cube_pos(lower)
+        return bool(np.linalg.norm(d[:2]) < 0.02 and abs(d[2] - 2 * HALF) < 0.01)
+
+    def success(self) -> bool:
+        grasped = any(self.is_grasping(c) for c in self.cubes.values())
+        return (not grasped and self._on_top("green", "red") and self._on_top("blue", "green")
+                and abs(self.cube_pos("red")[2] - (TABLE_TOP + HALF)) < 0.01)
+
+    def failure_reason(self) -> str | None:
+        if self.success():
+            return None
+        if abs(self.cube_pos("red")[2] - (TABLE_TOP + HALF)) > 0.01:
+            return "stack_moved"
+        for upper, lower in (("green", "red"), ("blue", "green")):
+            on_table = abs(self.cube_pos(upper)[2] - (TABLE_TOP + HALF)) < 0.01
+            if not self._on_top(upper, lower) and not on_table and not self.is_grasping(self.cubes[upper]):
+                return "dropped_object"
+        return "timeout"
+
+
+class CubeStackingExpert(PickPlaceExpert):
+    """Privileged plan: look, then for green and blue: pick, lift, stow, carry, unstow over the stack, place."""
+
+    def plan(self):
+        env: CubeStackingEnv = self.env
+        yield from self.look(np.array([-0.05, 0.0, TABLE_TOP + 0.45]))
+        for colour, below in (("green", "red"), ("blue", "green")):
+            pick = PickPlaceStep(obj_pos=lambda c=colour: env.cube_pos(c), obj_yaw=lambda c=colour: env.cube_yaw(c),
+                                 grasp_dz=0.0, symmetric=np.pi / 2)
+            yield from self.pick(pick)
+            place = lambda b=below: env.cube_pos(b) + np.array([0.0, 0.0, 2 * HALF + 0.004])
+            yield from self.carry_and_place(place, place_yaw=lambda b=below: env.cube_yaw(b), symmetric=np.pi / 2)
+            env.placed.append(colour)
+
+
+ENV_CLASS = CubeStackingEnv
+
+
+def make_env(task_cfg) -> CubeStackingEnv:
+    from mindmap.sim import get_task
+    return CubeStackingEnv(get_task("cube_stacking"), task_cfg)
+
+
+def make_expert(env: CubeStackingEnv) -> CubeStackingExpert:
+    return CubeStackingExpert(env)

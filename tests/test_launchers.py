@@ -1,0 +1,117 @@
+"""Launchers: the local one in-process and with 2 spawned processes, the slurm one through submitit's
+local executor running real subprocess jobs; a failing job yields its exception, the others succeed."""
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+from mindmap.launchers import LocalLauncher, RemoteTraceback, SlurmLauncher, SlurmOptions
+from mindmap.registry import LAUNCHERS
+
+TESTS_DIR = str(Path(__file__).resolve().parent)
+
+
+def square(x):
+    """A tiny job: x*x and the id of the process that ran it; negative x fails."""
+    if x < 0:
+        raise ValueError(f"negative input {x}")
+    return x * x, os.getpid()
+
+
+def collect(launcher, jobs):
+    return dict(launcher.run(square, jobs))
+
+
+def test_registered_by_name():
+    assert LAUNCHERS.get("local") is LocalLauncher and LAUNCHERS.get("slurm") is SlurmLauncher
+
+
+def test_local_sequential_in_process_failure_does_not_stop_the_rest():
+    outcomes = list(LAUNCHERS.get("local")().run(square, [1, -2, 3]))
+    assert [job for job, _ in outcomes] == [1, -2, 3]  # sequential: submission order
+    assert outcomes[0][1] == (1, os.getpid()) and outcomes[2][1] == (9, os.getpid())
+    assert isinstance(outcomes[1][1], ValueError) and "negative input -2" in str(outcomes[1][1])
+
+
+def test_local_two_processes():
+    outcomes = collect(LAUNCHERS.get("local")(jobs=2), [2, -1, 4])
+    assert outcomes[2][0] == 4 and outcomes[4][0] == 16
+    assert os.getpid() not in (outcomes[2][1], outcomes[4][1])  # ran in worker processes
+    error = outcomes[-1]
+    assert isinstance(error, ValueError) and "negative input -1" in str(error)
+    assert isinstance(error.__cause__, RemoteTraceback) and "in square" in str(error.__cause__)
+
+
+def test_local_rejects_bad_job_count():
+    with pytest.raises(ValueError, match="jobs=0; expected an integer >= 1"):
+        LocalLauncher(jobs=0)
+
+
+def test_slurm_options_map_to_submitit_parameters():
+    params = SlurmOptions(partition="gpu", timeout_min=30, gpus_per_node=1).executor_parameters()
+    assert params == {"timeout_min": 30, "cpus_per_task": 2, "gpus_per_node": 1, "mem_gb": 16,
+                      "slurm_partition": "gpu"}
+    with pytest.raises(ValueError, match="mem_gb=0; expected an integer >= 1"):
+        SlurmOptions(mem_gb=0)
+    with pytest.raises(ValueError, match=r"unknown options \['partitoin'\]"):
+        SlurmLauncher(partitoin="gpu")
+    with pytest.raises(ValueError, match="cluster='pbs'"):
+        SlurmLauncher(cluster="pbs")
+
+
+def test_slurm_without_submitit_names_the_install_command(monkeypatch):
+    monkeypatch.setitem(sys.modules, "submitit", None)  # makes `import submitit` raise ImportError
+    with pytest.raises(ImportError, match=r"pip install -e \.\[slurm\]"):
+        list(SlurmLauncher(cluster="local").run(square, [1]))
+
+
+def test_slurm_launcher_through_submitit_local_executor(tmp_path, monkeypatch):
+    pytest.importorskip("submitit", reason="submitit is not installed (pip install -e .[slurm])")
+    # the job subprocesses unpickle `square` by reference, so they must be able to import this module
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([TESTS_DIR, os.environ.get("PYTHONPATH", "")]))
+    launcher = LAUNCHERS.get("slurm")(folder=tmp_path / "%j", cluster="local", poll_s=0.2,
+                                      timeout_min=5, cpus_per_task=1, mem_gb=1)
+    outcomes = collect(launcher, [3, -5])
+    assert outcomes[3][0] == 9 and outcomes[3][1] != os.getpid()  # ran in a real subprocess
+    error = outcomes[-5]
+    assert isinstance(error, ValueError) and "negative input -5" in str(error)  # the original type survives
+    assert "in square" in str(error.__cause__)
+    assert any(tmp_path.rglob("*_log.out"))  # submitit's own logs are where the launcher said
+
+
+def test_make_launcher_from_cli_options():
+    from mindmap.launchers import make_launcher
+    local = make_launcher("local", jobs=3)
+    assert isinstance(local, LocalLauncher) and local.jobs == 3
+    slurm = make_launcher("slurm", jobs=4, options=["partition=gpu", "timeout_min=90", "cluster=local"])
+    assert slurm.options.partition == "gpu" and slurm.options.timeout_min == 90 and slurm.array_parallelism == 4
+    with pytest.raises(ValueError, match="timeout_min=soon.*expected int"):
+        make_launcher("slurm", options=["timeout_min=soon"])
+    with pytest.raises(ValueError, match="KEY one of folder"):
+        make_launcher("slurm", options=["qos"])
+    with pytest.raises(ValueError, match="takes no options"):
+        make_launcher("local", options=["mem_gb=4"])
+
+
+def test_slurm_cluster_without_sbatch_says_how_to_test_locally(monkeypatch):
+    pytest.importorskip("submitit", reason="submitit is not installed (pip install -e .[slurm])")
+    import shutil
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    with pytest.raises(RuntimeError, match="sbatch not found.*cluster='local'"):
+        list(SlurmLauncher().run(square, [1]))
+
+
+class NeedsTwoArgs(Exception):
+    def __init__(self, a, b):  # pickles, but cannot be rebuilt from its args
+        super().__init__(f"{a}-{b}")
+
+
+def raise_unrebuildable(job):
+    raise NeedsTwoArgs(job, "x")
+
+
+def test_an_exception_that_cannot_travel_comes_back_as_job_error():
+    from mindmap.launchers import JobError
+    [(job, error)] = list(LocalLauncher(jobs=2).run(raise_unrebuildable, [7]))
+    assert job == 7 and isinstance(error, JobError) and "NeedsTwoArgs: 7-x" in str(error)

@@ -1,0 +1,275 @@
+"""runs.csv mechanics (atomic, crash-safe, validated), statistics, table.md, success.png, paper comparison."""
+import importlib.util
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from mindmap import results
+from mindmap.results import COLUMNS, aggregate, append_run, finished_keys, read_runs, run_row, wilson_interval
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def ok(task, variant, seed, successes, episodes=10):
+    return run_row(task, variant, seed, episodes=episodes, successes=successes, train_time_s=1.0,
+                   eval_time_s=2.0, config_hash="h", git_commit="c")
+
+
+def failed(task, variant, seed, error="RuntimeError: out of memory"):
+    return run_row(task, variant, seed, error=error, config_hash="h", git_commit="c")
+
+
+HAND_MADE = [  # mindmap: 2 seeds on cube, 1 on mug; recon_only: cube only, its mug run failed
+    ok("cube_stacking", "mindmap", 0, 4), ok("cube_stacking", "mindmap", 1, 6),
+    ok("mug_in_drawer", "mindmap", 0, 9),
+    ok("cube_stacking", "recon_only", 0, 2), failed("mug_in_drawer", "recon_only", 0),
+]
+
+
+def typed(rows):
+    return [results.validate_row(r) for r in rows]
+
+
+# ---------------------------------------------------------------- runs.csv
+
+def test_append_and_read_round_trip_typed(tmp_path):
+    path = tmp_path / "sweep" / "runs.csv"
+    for row in HAND_MADE:
+        append_run(path, row)
+    rows = read_runs(path)
+    assert [results.run_key(r) for r in rows] == [results.run_key(r) for r in HAND_MADE]
+    assert rows[0]["seed"] == 0 and rows[0]["episodes"] == 10 and rows[0]["success_rate"] == pytest.approx(0.4)
+    assert rows[-1]["status"] == "failed" and rows[-1]["episodes"] is None and "out of memory" in rows[-1]["error"]
+    assert path.read_text().splitlines()[0] == ",".join(COLUMNS)
+    assert not list(path.parent.glob("*.tmp"))
+
+
+def test_finished_keys_skip_ok_and_failed_rows_are_replaced(tmp_path):
+    path = tmp_path / "runs.csv"
+    for row in HAND_MADE:
+        append_run(path, row)
+    assert ("mug_in_drawer", "recon_only", 0) not in finished_keys(path)
+    assert ("cube_stacking", "mindmap", 1) in finished_keys(path) and len(finished_keys(path)) == 4
+    append_run(path, ok("mug_in_drawer", "recon_only", 0, 7))  # the retry of the failed run
+    rows = read_runs(path)
+    assert len(rows) == 5 and ("mug_in_drawer", "recon_only", 0) in finished_keys(path)
+    assert [r["successes"] for r in rows if r["variant"] == "recon_only" and r["task"] == "mug_in_drawer"] == [7]
+    assert finished_keys(tmp_path / "absent.csv") == set() and read_runs(tmp_path / "absent.csv") == []
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"sucess_rate": 0.5}, "unknown columns ['sucess_rate']"),
+    ({"git_commit": None, "_drop": "git_commit"}, "missing columns ['git_commit']"),
+    ({"status": "done"}, "status 'done'; allowed: ok, failed"),
+    ({"successes": 11}, "expected 0 <= successes <= episodes"),
+    ({"seed": "one"}, "seed='one'; expected an integer"),
+    ({"error": "boom"}, "must be empty when ok"),
+    ({"success_rate": 0.9}, "success_rate=0.9 but successes/episodes=0.600000"),
+])
+def test_append_run_validates_columns_and_values(tmp_path, change, message):
+    path = tmp_path / "runs.csv"
+    append_run(path, HAND_MADE[0])
+    before = path.read_bytes()
+    row = dict(HAND_MADE[1], **{k: v for k, v in change.items() if k != "_drop"})
+    row.pop(change.get("_drop", "-"), None)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        append_run(path, row)
+    assert path.read_bytes() == before
+
+
+def test_failed_row_needs_an_error(tmp_path):
+    with pytest.raises(ValueError, match="non-empty error"):
+        append_run(tmp_path / "runs.csv", dict(failed("t", "v", 0), error=""))
+
+
+def test_read_runs_rejects_a_foreign_header(tmp_path):
+    path = tmp_path / "runs.csv"
+    path.write_text("task,variant,seed\ncube,mindmap,0\n")
+    with pytest.raises(ValueError, match="is not the runs.csv schema"):
+        read_runs(path)
+
+
+def test_crash_between_tmp_write_and_replace_keeps_the_original(tmp_path, monkeypatch):
+    path = tmp_path / "runs.csv"
+    for row in HAND_MADE[:3]:
+        append_run(path, row)
+    before = path.read_bytes()
+
+    def crash(src, dst):
+        assert Path(src).read_bytes().count(b"\n") == 5  # the tmp file was complete: header + 4 rows
+        raise OSError("simulated crash before os.replace")
+
+    monkeypatch.setattr(results.os, "replace", crash)
+    with pytest.raises(OSError, match="simulated crash"):
+        append_run(path, HAND_MADE[3])
+    assert path.read_bytes() == before and len(read_runs(path)) == 3
+    assert not list(tmp_path.glob(".runs.csv.*.tmp"))
+
+
+def test_kill_mid_sweep_loses_nothing_finished(tmp_path):
+    """SIGKILL a writer appending as fast as it can: the CSV parses and holds every reported row."""
+    path = tmp_path / "runs.csv"
+    script = textwrap.dedent(f"""
+        import sys
+        from mindmap.results import append_run, run_row
+        for seed in range(100000):
+            append_run({str(path)!r}, run_row("cube_stacking", "mindmap", seed, episodes=10, successes=seed % 11,
+                                              train_time_s=1.0, eval_time_s=1.0, config_hash="h", git_commit="c"))
+            print(seed, flush=True)
+    """)
+    writer = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    reported = []
+    for line in writer.stdout:
+        reported.append(int(line))
+        if len(reported) >= 40:
+            break
+    os.kill(writer.pid, signal.SIGKILL)
+    writer.wait()
+    reported += [int(line) for line in writer.stdout.read().split()]  # lines already printed before the kill
+    rows = read_runs(path)
+    seeds = [r["seed"] for r in rows]
+    assert seeds == list(range(len(seeds)))  # complete rows, no duplicates, in order
+    assert set(reported) <= set(seeds)
+    append_run(path, ok("mug_in_drawer", "mindmap", 0, 5))  # the resumed sweep writes on, cleaning tmp files
+    assert len(read_runs(path)) == len(seeds) + 1 and not list(tmp_path.glob(".runs.csv.*.tmp"))
+
+
+# ---------------------------------------------------------------- statistics
+
+def test_wilson_interval_known_values():
+    # hand-computed: z = 1.96, z^2/n = 0.38416 for n = 10
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.277540), abs=1e-5)
+    assert wilson_interval(10, 10) == pytest.approx((0.722460, 1.0), abs=1e-5)
+    assert wilson_interval(5, 10) == pytest.approx((0.236590, 0.763410), abs=1e-5)
+    assert wilson_interval(10, 20) == pytest.approx((0.299294, 0.700706), abs=1e-5)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    with pytest.raises(ValueError, match="0 <= successes <= n"):
+        wilson_interval(11, 10)
+
+
+def test_aggregate_means_spreads_and_order():
+    table = aggregate(typed(HAND_MADE))
+    assert table.variants == ["mindmap", "recon_only"] and table.tasks == ["cube_stacking", "mug_in_drawer"]
+    cube = table.cells[("mindmap", "cube_stacking")]
+    assert cube.mean == pytest.approx(0.5) and cube.spread == pytest.approx(math.sqrt(0.02))
+    assert (cube.successes, cube.episodes) == (10, 20) and cube.wilson == pytest.approx(wilson_interval(10, 20))
+    mug = table.cells[("mindmap", "mug_in_drawer")]
+    assert mug.mean == pytest.approx(0.9) and mug.spread is None  # one seed: no spread
+    assert table.average["mindmap"].mean == pytest.approx(0.7)  # mean of task means, not pooled 19/30
+    assert table.average_tasks == {"mindmap": 2, "recon_only": 1}
+    assert table.cells[("recon_only", "mug_in_drawer")].failed == 1
+    assert not table.cells[("recon_only", "mug_in_drawer")].has_data
+    ordered = aggregate(typed(HAND_MADE), variants=["recon_only", "mindmap"], tasks=["mug_in_drawer"])
+    assert ordered.variants == ["recon_only", "mindmap"] and ordered.tasks == ["mug_in_drawer"]
+
+
+def test_average_spread_is_over_per_seed_averages():
+    rows = typed([ok("a", "v", 0, 2), ok("a", "v", 1, 4), ok("b", "v", 0, 6), ok("b", "v", 1, 10)])
+    average = aggregate(rows).average["v"]
+    assert average.mean == pytest.approx(0.55)
+    assert average.spread == pytest.approx(results.sample_std([0.4, 0.7]))  # seed 0: (.2+.6)/2, seed 1: (.4+1)/2
+
+
+# ---------------------------------------------------------------- table.md, success.png, CLI
+
+def test_table_md_cells_missing_and_failed(tmp_path):
+    path = results.write_table_md(typed(HAND_MADE), tmp_path / "table.md")
+    text = path.read_text()
+    lines = text.splitlines()
+    assert lines[0] == "| variant | average | Cube Stacking | Mug in Drawer |"
+    assert lines[2].startswith("| mindmap | 70 % [")  # one common seed: no spread on the average
+    assert "| 50 % ± 14 [30-70] | 90 % [60-98] |" in lines[2]
+    assert lines[3] == "| recon_only | 20 % [6-51] (1/2 tasks) | 20 % [6-51] | – (1 failed) |"
+    assert "Failed runs: 1" in text and "- recon_only / mug_in_drawer / seed 0: RuntimeError: out of memory" in text
+    assert "Wilson" in text and "Seeds per cell: 1-2; episodes per seed: 10." in text
+
+
+def test_table_md_shows_dash_for_a_run_never_made(tmp_path):
+    text = results.table_markdown(typed(HAND_MADE[:3]), variants=["mindmap", "no_vfm"])
+    assert "| no_vfm | – | – | – |" in text and "Failed runs" not in text
+
+
+def test_plot_success_writes_a_png(tmp_path):
+    path = results.plot_success(typed(HAND_MADE), tmp_path / "success.png")
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+
+
+def test_cli_rewrites_table_and_plot_beside_the_csv(tmp_path, capsys):
+    path = tmp_path / "ablations" / "runs.csv"
+    for row in HAND_MADE:
+        append_run(path, row)
+    assert results.main([str(path)]) == 0
+    assert (path.parent / "table.md").read_text().startswith("## ablations")
+    assert (path.parent / "success.png").stat().st_size > 0
+    assert "| recon_only |" in capsys.readouterr().out
+    assert results.main([str(tmp_path / "nope.csv")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- tools/reproduce_paper_table.py
+
+def load_tool():
+    spec = importlib.util.spec_from_file_location("reproduce_paper_table", ROOT / "tools" / "reproduce_paper_table.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while being defined
+    spec.loader.exec_module(module)
+    return module
+
+
+def write_csv(path, rows):
+    for row in rows:
+        append_run(path, row)
+
+
+def test_reproduce_paper_table_from_csvs(tmp_path, capsys):
+    tool = load_tool()
+    write_csv(tmp_path / "paper" / "runs.csv", [
+        ok("cube_stacking", "mindmap", 0, 5), ok("mug_in_drawer", "mindmap", 0, 9),
+        ok("drill_in_box", "mindmap", 0, 7), ok("stick_in_bin", "mindmap", 0, 9),
+        ok("cube_stacking", "diffuser_actor", 0, 0), failed("mug_in_drawer", "diffuser_actor", 0)])
+    write_csv(tmp_path / "ablations" / "runs.csv", [
+        ok("cube_stacking", "mindmap", 0, 4), ok("mug_in_drawer", "mindmap", 0, 10),
+        ok("cube_stacking", "recon_only", 0, 3)])
+    out = tmp_path / "paper_comparison.md"
+    assert tool.main(["--from", str(tmp_path), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert out.read_text() == text
+    table1, table2 = text.split("## Table 1")[1].split("## Table 2")
+    # ours beside the published numbers
+    assert "| mindmap | 75 % [60-86] (humanoid 80 %) | 76 % (humanoid 80 %) | 50 % [24-76] | 47 % |" in table1
+    assert "| GR00T N1 | not runnable here | – (humanoid 54 %) | n/a | – |" in table1
+    assert "no offline weights" in table1 and "~2B" in table1
+    assert "diffuser_actor × Mug in Drawer (1 failed)" in table1 and "privileged_camera (all tasks)" in table1
+    assert "| mindmap (baseline) | 70 % [" in table2 and "| 40 % [17-69] | 47 % |" in table2
+    assert "| reconstruction only | 30 % [11-60] (1/2 tasks) | 63 % |" in table2
+    assert "| 31 % |" in table2 and "| 98 % |" in table2 and "no_vfm (all tasks)" in table2
+
+
+def test_reproduce_paper_table_runs_the_sweeps_without_from(tmp_path, monkeypatch, capsys):
+    tool = load_tool()
+    calls = []
+
+    class FakeSweep:  # stands in for mindmap.sweep: writes one row where --out points
+        @staticmethod
+        def main(argv):
+            calls.append(argv)
+            out = Path(argv[argv.index("--out") + 1])
+            write_csv(out / "runs.csv", [ok("cube_stacking", "mindmap", 0, 6)])
+            return 1 if argv[0] == "ablations" else 0
+
+    import mindmap
+    monkeypatch.setitem(sys.modules, "mindmap.sweep", FakeSweep)
+    monkeypatch.setattr(mindmap, "sweep", FakeSweep, raising=False)
+    code = tool.main(["--preset", "smoke", "--results", str(tmp_path), "--jobs", "2"])
+    assert code == 1  # a failed sweep makes the script fail too, after printing what there is
+    assert [c[:3] for c in calls] == [["paper", "--preset", "smoke"], ["ablations", "--preset", "smoke"]]
+    assert calls[0][-2:] == ["--jobs", "2"] and (tmp_path / "paper-smoke" / "runs.csv").exists()
+    assert "| mindmap | 60 % [31-83] (1/4 tasks) |" in capsys.readouterr().out

@@ -1,0 +1,134 @@
+"""train(): determinism, exact resume after a kill, optimiser setup, checkpoints, CLI errors."""
+import csv
+
+import pytest
+import torch
+
+from mindmap.policy.synthetic import SyntheticDataset
+from mindmap.train import batch_indices, load_policy, main, make_optimizer, train
+from mindmap.variants import build_config
+
+torch.set_num_threads(1)
+WS = (-0.45, -0.45, 0.78, 0.45, 0.45, 1.30)
+C = 8
+
+
+def tiny_cfg(iterations=8, val_every=3, **extra):
+    sets = [f"train.iterations={iterations}", f"train.val_every={val_every}", "train.batch_size=3",
+            "train.num_threads=1", "train.lr=1e-3", "model.num_branch_layers=1", f"features.dim={C}"]
+    return build_config("cube_stacking", "mindmap", 0, "smoke", sets + [f"{k}={v}" for k, v in extra.items()])
+
+
+def datasets():
+    kwargs = dict(num_rgbd=10, num_mesh=20, workspace=WS)
+    return SyntheticDataset(7, C, seed=0, **kwargs), SyntheticDataset(3, C, seed=1, **kwargs)
+
+
+def run(cfg, out, callback=None):
+    train_set, val_set = datasets()
+    return train(cfg, train_set, val_set, out, C, 1, False, WS, callback=callback, progress=False)
+
+
+def weights(path):
+    return torch.load(path, weights_only=False)["model"]
+
+
+def assert_same_state(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
+def test_batches_cover_each_epoch_once():
+    seen = [i for it in range(7) for i in batch_indices(0, it, 3, 7)]  # 21 = three epochs of 7
+    for epoch in range(3):
+        assert sorted(seen[7 * epoch:7 * epoch + 7]) == list(range(7))
+    assert batch_indices(0, 5, 3, 7) == batch_indices(0, 5, 3, 7) != batch_indices(1, 5, 3, 7)
+
+
+def test_training_is_deterministic(tmp_path):
+    cfg = tiny_cfg()
+    a, b = run(cfg, tmp_path / "a"), run(cfg, tmp_path / "b")
+    assert a["best_val_loss"] == b["best_val_loss"] and a["final_train_loss"] == b["final_train_loss"]
+    assert_same_state(weights(tmp_path / "a" / "last.pt"), weights(tmp_path / "b" / "last.pt"))
+    other = run(tiny_cfg(seed=1), tmp_path / "c")
+    assert other["final_train_loss"] != a["final_train_loss"]
+
+
+def test_resume_after_kill_is_identical(tmp_path):
+    cfg = tiny_cfg(iterations=8, val_every=3)
+    run(cfg, tmp_path / "straight")
+
+    class Killed(Exception):
+        pass
+
+    def kill_at_5(iteration, losses):  # last.pt was written at 3; 4 and 5 are lost and redone
+        if iteration == 5:
+            raise Killed
+
+    with pytest.raises(Killed):
+        run(cfg, tmp_path / "resumed", callback=kill_at_5)
+    assert torch.load(tmp_path / "resumed" / "last.pt", weights_only=False)["iteration"] == 3
+    summary = run(cfg, tmp_path / "resumed")
+    assert summary["iterations"] == 8
+    s, r = (torch.load(tmp_path / d / "last.pt", weights_only=False) for d in ("straight", "resumed"))
+    assert_same_state(s["model"], r["model"])
+    for ps, pr in zip(s["optimizer"]["state"].values(), r["optimizer"]["state"].values()):
+        assert all(torch.equal(ps[k], pr[k]) for k in ps)
+    assert s["best_val"] == r["best_val"] and s["best_iteration"] == r["best_iteration"]
+    assert_same_state(weights(tmp_path / "straight" / "best.pt"), weights(tmp_path / "resumed" / "best.pt"))
+    rows = {d: list(csv.DictReader((tmp_path / d / "log.csv").open())) for d in ("straight", "resumed")}
+    assert [r["iteration"] for r in rows["resumed"]] == [str(i) for i in range(1, 9)]
+    assert [r["total"] for r in rows["straight"]] == [r["total"] for r in rows["resumed"]]
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_optimizer_groups_and_lr_decay():
+    from mindmap.train import build_policy
+    cfg = tiny_cfg(iterations=100)
+    policy = build_policy(cfg, C, 1, False, WS)
+    optimizer, scheduler = make_optimizer(policy, cfg)
+    decay, no_decay = optimizer.param_groups
+    assert decay["weight_decay"] == cfg.train.weight_decay and no_decay["weight_decay"] == 0.0
+    linear_weights = {id(m.weight) for m in policy.modules() if isinstance(m, torch.nn.Linear)}
+    assert {id(p) for p in decay["params"]} == linear_weights
+    norms = {id(p) for m in policy.modules() if isinstance(m, torch.nn.LayerNorm) for p in m.parameters()}
+    names = {id(p): n for n, p in policy.named_parameters()}
+    assert norms and norms <= {id(p) for p in no_decay["params"]}
+    assert all(names[id(p)].endswith("weight") for p in decay["params"])
+    assert any(names[id(p)].endswith("bias") for p in no_decay["params"])
+    lrs = []
+    for _ in range(100):
+        lrs.append(scheduler.get_last_lr()[0])
+        optimizer.step()
+        scheduler.step()
+    assert lrs[0] == cfg.train.lr
+    assert lrs[75] == pytest.approx(cfg.train.lr_final_scale * cfg.train.lr) == lrs[99]
+    assert lrs[37] == pytest.approx(cfg.train.lr * (1 - 0.5 * 37 / 75))
+
+
+def test_checkpoints_and_load_policy(tmp_path, capsys):
+    cfg = tiny_cfg(iterations=4, val_every=2)
+    summary = run(cfg, tmp_path)
+    assert "trainable parameters" in capsys.readouterr().out
+    assert {p.name for p in tmp_path.iterdir()} == {"best.pt", "last.pt", "config.json", "log.csv"}
+    assert summary["iterations"] == 4 and summary["num_parameters"] > 0
+    policy, loaded = load_policy(tmp_path)
+    assert loaded == cfg and not policy.training
+    batch = torch.utils.data.default_collate([datasets()[1][i] for i in range(2)])
+    out = policy.sample(batch, torch.Generator().manual_seed(0))
+    assert out["pos"].shape == (2, 1, 3) and torch.isfinite(out["pos"]).all()
+    again = run(cfg, tmp_path)  # already finished: nothing to redo
+    assert again["iterations"] == 4 and again["best_val_loss"] == summary["best_val_loss"]
+    with pytest.raises(Exception, match="different config"):
+        run(tiny_cfg(iterations=4, val_every=2, seed=3), tmp_path)
+
+
+@pytest.mark.parametrize("argv", [["--task", "no_such_task"], ["--variant", "nope"],
+                                  ["--set", "model.bogus=1"], ["--set", "train.iterations=abc"]])
+def test_cli_config_errors_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as err:
+        main(argv + ["--preset", "smoke"])
+    assert err.value.code == 2
+    message = capsys.readouterr().err.strip()
+    assert message.startswith("error:") and "\n" not in message

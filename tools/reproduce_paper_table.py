@@ -1,0 +1,237 @@
+"""Print the paper's Table 1 and Table 2 with our numbers beside the published ones.
+
+    python tools/reproduce_paper_table.py --from results --out results/paper_comparison.md
+    python tools/reproduce_paper_table.py --preset smoke          # runs both sweeps first, then prints
+
+With --from DIR it only reads DIR/paper/runs.csv and DIR/ablations/runs.csv (for a preset other
+than cpu: DIR/paper-<preset>/, as mindmap.sweep names them); whichever exist. Without --from it
+runs `mindmap.sweep paper` and `mindmap.sweep ablations` with --preset (other unknown options,
+e.g. --jobs 2 or --launcher slurm, are passed to both sweeps), then reads their runs.csv.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from mindmap import results
+
+# Published success rates in percent (100 episodes per task), copied from shared/REFERENCE.md,
+# section "Published results". None = not reported by the paper. "humanoid_average" is the
+# value in parentheses in the paper's average column (mean over Drill in Box and Stick in Bin).
+PUBLISHED = {
+    "table1": {
+        "mindmap": {"average": 76, "humanoid_average": 80, "cube_stacking": 47, "mug_in_drawer": 97,
+                    "drill_in_box": 78, "stick_in_bin": 82},
+        "diffuser_actor": {"average": 20, "humanoid_average": 18, "cube_stacking": 0, "mug_in_drawer": 46,
+                           "drill_in_box": 21, "stick_in_bin": 14},
+        "groot_n1": {"average": None, "humanoid_average": 54, "cube_stacking": None, "mug_in_drawer": None,
+                     "drill_in_box": 46, "stick_in_bin": 62},
+        "privileged_camera": {"average": 85, "humanoid_average": 85, "cube_stacking": 74, "mug_in_drawer": 97,
+                              "drill_in_box": 86, "stick_in_bin": 83},
+    },
+    "table2": {
+        "mindmap": {"average": 72, "cube_stacking": 47, "mug_in_drawer": 97},
+        "recon_only": {"average": 63, "cube_stacking": 33, "mug_in_drawer": 93},
+        "no_vfm": {"average": 45, "cube_stacking": 31, "mug_in_drawer": 59},
+        "feature_blending": {"average": 74, "cube_stacking": 50, "mug_in_drawer": 98},
+    },
+}
+
+NOT_RUNNABLE = {"groot_n1": "GR00T N1 (fine-tuned, ~2B parameters) has no offline weights and is far too "
+                            "large for this machine: not runnable here, published numbers only."}
+HUMANOID_TASKS = ("drill_in_box", "stick_in_bin")
+CPU_PRESET = "cpu"  # the preset whose results live in results/<sweep>/ (mindmap.sweep.default_out_dir)
+
+
+@dataclass(frozen=True)
+class PaperTable:
+    key: str                          # key into PUBLISHED
+    title: str
+    sweep: str                        # the sweep whose runs.csv fills it
+    rows: tuple[tuple[str, str], ...]  # (variant name, label as in the paper)
+    tasks: tuple[str, ...]
+
+
+TABLES = (
+    PaperTable("table1", "Table 1: mindmap against the baselines", "paper",
+               (("mindmap", "mindmap"), ("diffuser_actor", "3D Diffuser Actor"), ("groot_n1", "GR00T N1"),
+                ("privileged_camera", "privileged external camera (3DDA)")),
+               ("cube_stacking", "mug_in_drawer", "drill_in_box", "stick_in_bin")),
+    PaperTable("table2", "Table 2: ablations on the arm tasks", "ablations",
+               (("mindmap", "mindmap (baseline)"), ("recon_only", "reconstruction only"),
+                ("no_vfm", "no VFM (RGB features)"), ("feature_blending", "feature blending (alpha 0.1)")),
+               ("cube_stacking", "mug_in_drawer")),
+)
+
+
+def sweep_dir(root: Path, sweep: str, preset: str) -> Path:
+    """Where mindmap.sweep writes a sweep's results: results/<sweep>, or results/<sweep>-<preset>."""
+    return root / (sweep if preset == CPU_PRESET else f"{sweep}-{preset}")
+
+
+# ---------------------------------------------------------------- reading and merging rows
+
+def load_sweeps(root: Path, preset: str) -> dict[str, tuple[Path, list[dict]]]:
+    """{sweep: (csv path, rows)} for the paper and ablations sweeps; rows [] when the CSV is absent."""
+    loaded = {}
+    for sweep in ("paper", "ablations"):
+        path = sweep_dir(root, sweep, preset) / "runs.csv"
+        loaded[sweep] = (path, results.read_runs(path))
+    return loaded
+
+
+def rows_for(table: PaperTable, loaded: dict) -> tuple[list[dict], list[str]]:
+    """The table's own sweep rows, plus other sweeps' rows for (variant, task) cells it lacks; and notes."""
+    own_path, own = loaded[table.sweep]
+    have = {(r["variant"], r["task"]) for r in own}
+    merged, borrowed = list(own), []
+    for sweep, (path, rows) in loaded.items():
+        if sweep == table.sweep:
+            continue
+        extra = [r for r in rows if (r["variant"], r["task"]) not in have
+                 and r["task"] in table.tasks and r["variant"] in dict(table.rows)]
+        merged += extra
+        cells = sorted({(r["variant"], r["task"]) for r in extra})
+        if cells:
+            borrowed.append(f"cells taken from {path}: " + ", ".join(f"{v} × {results.task_title(t)}"
+                                                                       for v, t in cells))
+        have |= set(cells)
+    return merged, borrowed
+
+
+# ---------------------------------------------------------------- markdown
+
+def published_cell(value: int | None, humanoid: int | None = None) -> str:
+    text = results.MISSING if value is None else f"{value} %"
+    return text + (f" (humanoid {humanoid} %)" if humanoid is not None else "")
+
+
+def table_markdown(table: PaperTable, rows: list[dict], notes: list[str]) -> str:
+    """One comparison table: per column our cell (mean ± std [Wilson]) beside the published value."""
+    variants = [v for v, _ in table.rows]
+    ours = results.aggregate(rows, variants, list(table.tasks))
+    humanoid = [t for t in table.tasks if t in HUMANOID_TASKS]
+    # the paper's average column also gives the humanoid-only average, where the table mixes both kinds
+    ours_humanoid = results.aggregate(rows, variants, humanoid) if 0 < len(humanoid) < len(table.tasks) else None
+    columns = ["average"] + [results.task_title(t) for t in table.tasks]
+    lines = [f"## {table.title}", "",
+             "| method | " + " | ".join(f"{c} (ours) | {c} (paper)" for c in columns) + " |",
+             "|---" * (2 * len(columns) + 1) + "|"]
+    missing, published = [], PUBLISHED[table.key]
+    for variant, label in table.rows:
+        paper = published[variant]
+        paper_cells = [published_cell(paper["average"], paper.get("humanoid_average"))]
+        paper_cells += [published_cell(paper[t]) for t in table.tasks]
+        if variant in NOT_RUNNABLE:
+            our_cells = ["not runnable here"] + ["n/a"] * len(table.tasks)
+        else:
+            our_cells = [_our_average(ours, ours_humanoid, variant, len(table.tasks))]
+            our_cells += [results.format_cell(ours.cells[(variant, t)]) for t in table.tasks]
+            missing += _missing_cells(ours, variant, table.tasks)
+        pairs = [f"{o} | {p}" for o, p in zip(our_cells, paper_cells)]
+        lines.append(f"| {label} | " + " | ".join(pairs) + " |")
+    lines += ["", *_notes(table, ours, missing, notes)]
+    return "\n".join(lines) + "\n"
+
+
+def _missing_cells(ours: results.Table, variant: str, tasks: tuple[str, ...]) -> list[str]:
+    """`variant × Task` for cells without a finished run; one entry when the whole row is missing."""
+    cells = [ours.cells[(variant, t)] for t in tasks]
+    if not any(c.has_data for c in cells) and not any(c.failed for c in cells):
+        return [f"{variant} (all tasks)"]
+    return [f"{variant} × {results.task_title(t)}" + (f" ({c.failed} failed)" if c.failed else "")
+            for t, c in zip(tasks, cells) if not c.has_data]
+
+
+def _our_average(ours: results.Table, ours_humanoid: results.Table | None, variant: str, n_tasks: int) -> str:
+    covered = ours.average_tasks[variant]
+    text = results.format_cell(ours.average[variant], f" ({covered}/{n_tasks} tasks)" if 0 < covered < n_tasks else "")
+    if ours_humanoid is not None and ours_humanoid.average[variant].has_data:
+        text += f" (humanoid {results.percent(ours_humanoid.average[variant].mean)} %)"
+    return text
+
+
+def _notes(table: PaperTable, ours: results.Table, missing: list[str], notes: list[str]) -> list[str]:
+    lines = []
+    for variant, _ in table.rows:
+        if variant in NOT_RUNNABLE:
+            lines.append(f"- {NOT_RUNNABLE[variant]}")
+    if missing:
+        lines.append(f"- missing runs ({results.MISSING}): " + ", ".join(missing))
+    if ours.failures:
+        lines.append(f"- failed runs: {len(ours.failures)} (not counted; a resumed sweep retries them)")
+    lines += [f"- {n}" for n in notes]
+    return lines
+
+
+LEGEND = ("Ours: mean success over seeds ± sample std over seeds [95 % Wilson interval on pooled episodes]; "
+          "average = mean of the task means. Paper: 100 episodes per task (shared/REFERENCE.md). Our tasks "
+          "are robosuite/MuJoCo analogues of the paper's IsaacLab tasks, trained at the preset's scale, "
+          "so compare trends and orderings, not absolute values.")
+
+
+def comparison_markdown(loaded: dict) -> str:
+    """Both tables, the sources they were read from, and the legend."""
+    sources = [f"- {sweep}: {path}" + ("" if rows else " (not found or empty)")
+               for sweep, (path, rows) in loaded.items()]
+    parts = ["# mindmap: our results beside the published ones", "", LEGEND, "", "Sources:", *sources, ""]
+    for table in TABLES:
+        rows, notes = rows_for(table, loaded)
+        parts.append(table_markdown(table, rows, notes))
+    return "\n".join(parts)
+
+
+# ---------------------------------------------------------------- running the sweeps
+
+def run_sweeps(root: Path, preset: str, extra: list[str]) -> int:
+    """Run the paper and ablations sweeps through mindmap.sweep.main; the worst exit code."""
+    from mindmap import sweep  # lazy: the sweep pulls in the whole pipeline
+    from mindmap.cli import USAGE_ERRORS
+
+    worst = 0
+    for name in ("paper", "ablations"):
+        argv = [name, "--preset", preset, "--out", str(sweep_dir(root, name, preset)), *extra]
+        print(f"running: python -m mindmap.sweep {' '.join(argv)}", file=sys.stderr, flush=True)
+        try:
+            code = sweep.main(argv) or 0
+        except SystemExit as exit_:  # argparse errors inside the sweep
+            code = exit_.code if isinstance(exit_.code, int) else 2
+        except USAGE_ERRORS as err:  # a bad preset, variant or override
+            print(f"error: {name} sweep: {err}", file=sys.stderr)
+            code = 2
+        worst = max(worst, code)
+    return worst
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--from", dest="source", type=Path,
+                        help="results directory to read (holding paper/ and ablations/); skips running sweeps")
+    parser.add_argument("--preset", default=CPU_PRESET, help=f"sweep preset (default {CPU_PRESET})")
+    parser.add_argument("--results", type=Path, default=Path("results"),
+                        help="where the sweeps write when run by this script (default results/)")
+    parser.add_argument("--out", type=Path, help="also write the markdown here (atomically)")
+    args, extra = parser.parse_known_args(argv)
+    if args.source is not None and extra:
+        parser.error(f"unrecognized arguments {extra}: sweep options only apply without --from")
+    code = 0
+    if args.source is None:
+        code = run_sweeps(args.results, args.preset, extra)
+    root = args.source if args.source is not None else args.results
+    try:
+        text = comparison_markdown(load_sweeps(root, args.preset))
+    except ValueError as err:  # a corrupt or foreign runs.csv
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(text, end="")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        results.atomic_write_text(args.out, text)
+        print(f"wrote {args.out}", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

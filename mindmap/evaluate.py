@@ -136,8 +136,7 @@ def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
             break
         decisions += 1
         budget = min(cfg.task.keypose_timeout, cfg.task.max_steps - steps)
-        offset = steps
-        steps += execute_keypose(env, target, budget, on_step=lambda i: actor.on_step(offset + i + 1))
+        steps += execute_keypose(env, target, budget, on_step=actor.on_step)  # on_step gets env.steps
         if env.success():
             success = True
             break

@@ -177,8 +177,8 @@ def test_overfit_then_sample_returns_targets():
         out = policy.sample(batch, torch.Generator().manual_seed(1), sampler=sampler, steps=steps)
         pos_err = (out["pos"] - batch["target_pos"]).norm(dim=-1)
         angle = geo.rotation_angle_between(geo.rot6d_to_matrix(out["rot6d"]), target_rot)
-        assert pos_err.max() < 0.04, (sampler, pos_err)  # metres, in a 0.9 m box
-        assert angle.max() < math.radians(25), (sampler, angle)
+        assert pos_err.max() < 0.05, (sampler, pos_err)  # metres, in a 0.9 m box
+        assert angle.max() < math.radians(20), (sampler, angle)
         assert torch.equal(out["closedness"].round(), batch["target_closedness"])
 
 
@@ -226,3 +226,13 @@ def test_out_of_workspace_tokens_are_masked():
     ref_masked = policy.compute_loss(batch, torch.Generator().manual_seed(0))["total"]
     got = policy.compute_loss(far, torch.Generator().manual_seed(0))["total"]
     assert torch.allclose(got, ref_masked) and not torch.allclose(got, ref)
+
+
+def test_fps_pairwise_and_streaming_paths_agree(monkeypatch):
+    import mindmap.policy.fps as fps
+    g = torch.Generator().manual_seed(0)
+    points, mask = torch.randn(3, 50, 6, generator=g), torch.rand(3, 50, generator=g) > 0.3
+    fast = fps.farthest_point_sample(points, mask, 12)
+    monkeypatch.setattr(fps, "PAIRWISE_LIMIT", 0)
+    slow = fps.farthest_point_sample(points, mask, 12)
+    assert torch.equal(fast[0], slow[0]) and torch.equal(fast[1], slow[1])

@@ -3,7 +3,8 @@
     .venv/bin/python tools/bench_features.py [--sizes 126 168 224] [--batches 1 16] [--images 32]
 
 Times `extract` end to end (resize + normalise + forward + copy out) after one warm-up call;
-CPU threads = torch default unless --threads is given.
+CPU threads = torch default unless --threads is given. Prints wall-clock images/s and process CPU
+ms per image (with --threads 1 the latter barely depends on other jobs sharing the cores).
 """
 from __future__ import annotations
 
@@ -18,11 +19,13 @@ from mindmap.config import FeaturesConfig
 from mindmap.features import make_extractor
 
 
-def images_per_second(extractor, frames: np.ndarray, batch: int) -> float:
+def measure(extractor, frames: np.ndarray, batch: int) -> tuple[float, float]:
+    """(wall images/s, process CPU ms per image); CPU time is less sensitive to other jobs."""
     extractor.extract(frames[:batch])  # warm-up: position-table cache, allocator, kernels
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     extractor.extract(frames)
-    return len(frames) / (time.perf_counter() - start)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return len(frames) / wall, 1000 * cpu / len(frames)
 
 
 def main(argv=None) -> None:
@@ -42,10 +45,10 @@ def main(argv=None) -> None:
         for size in args.sizes:
             for batch in args.batches:
                 ext = make_extractor(FeaturesConfig(extractor=name, input_size=size, batch_size=batch))
-                rate = images_per_second(ext, frames, batch)
+                rate, cpu_ms = measure(ext, frames, batch)
                 load = os.getloadavg()[0]
                 print(f"{name:14s} input {size:3d} ({size // 14:2d}x{size // 14:<2d}) batch {batch:2d}: "
-                      f"{rate:8.1f} images/s ({1000 / rate:6.1f} ms/image), load {load:.1f}")
+                      f"{rate:8.1f} images/s ({1000 / rate:6.1f} ms/image, {cpu_ms:6.1f} CPU ms/image), load {load:.1f}")
 
 
 if __name__ == "__main__":

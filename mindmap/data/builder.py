@@ -80,8 +80,7 @@ def build_episode_samples(cfg: ExperimentConfig, builder: TokenBuilder, ep, timi
     t0 = time.perf_counter()
     ego_feats = builder.features(ep.ego.rgb)  # every frame is integrated, so every frame is extracted
     timings["extract"] += time.perf_counter() - t0
-    kp = ep.keyposes
-    keyposes = keypose_arrays(kp.eef_pos, kp.eef_quat, kp.closedness, kp.head_yaw)
+    keyposes = keypose_arrays(ep.kp_pos, ep.kp_quat, ep.kp_closedness, ep.kp_head_yaw)
     stride = cfg.reconstruction.sample_stride
     samples: dict[str, list] = {}
     for t in range(len(ep.ego.rgb)):
@@ -89,7 +88,7 @@ def build_episode_samples(cfg: ExperimentConfig, builder: TokenBuilder, ep, timi
         builder.integrate(ep.ego.rgb[t], ep.ego.depth[t], ep.ego.intrinsics[t], ep.ego.cam_to_world[t],
                           ep.ego.robot_mask[t], ego_feats[t])
         timings["integrate"] += time.perf_counter() - t0
-        indices = history_indices(kp.reached_frame, t, cfg.model.history)
+        indices = history_indices(ep.reached_frame, t, cfg.model.history)
         if t % stride or indices is None:
             continue
         history, target = indices

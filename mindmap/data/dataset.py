@@ -40,6 +40,6 @@ class KeyposeDataset(Dataset):
         for key, value in self.arrays.items():
             if key == "frame":
                 continue
-            v = value[index]
-            item[key] = torch.from_numpy(v.copy()) if v.dtype == bool else torch.from_numpy(v.astype(np.float32))
+            v = np.asarray(value[index])  # 0-d for scalars such as target_head_yaw
+            item[key] = torch.from_numpy(v.copy() if v.dtype == bool else v.astype(np.float32))
         return item

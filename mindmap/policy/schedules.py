@@ -35,7 +35,8 @@ def inference_timesteps(train_steps: int, inference_steps: int) -> list[int]:
 
 
 class NoiseSchedule:
-    """One DDPM schedule: forward noising and reverse steps. Tensors are float32 on CPU."""
+    """One DDPM schedule: forward noising and reverse steps. Tables are float32 on CPU; inputs may be
+    on any device (random draws use a CPU generator, so results do not depend on the device)."""
 
     def __init__(self, name: str, train_steps: int):
         self.name, self.train_steps = name, train_steps
@@ -45,7 +46,7 @@ class NoiseSchedule:
 
     def _abar(self, t: torch.Tensor | int) -> torch.Tensor:
         """alpha_bar at t; t = -1 means 'before the first step' (alpha_bar = 1)."""
-        t = torch.as_tensor(t)
+        t = torch.as_tensor(t).cpu()
         return torch.where(t >= 0, self.alphas_cumprod[t.clamp_min(0)], torch.ones(()))
 
     def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
@@ -67,7 +68,7 @@ class NoiseSchedule:
         if t_prev < 0:
             return mean
         variance = ((1 - abar_prev) / (1 - abar_t) * beta).clamp_min(1e-20)
-        noise = torch.randn(x_t.shape, generator=generator, dtype=x_t.dtype)
+        noise = torch.randn(x_t.shape, generator=generator, dtype=x_t.dtype).to(x_t.device)
         return mean + variance.sqrt() * noise
 
     def ddim_step(self, x_t, eps, t: int, t_prev: int) -> torch.Tensor:

@@ -1,11 +1,10 @@
 """Synthetic samples in the mindmap/data/sample.py schema, for tests and benchmarks.
 
-Each sample hides a "target object": one reconstruction (and RGB-D) token with a distinctive
-feature; the next keypose sits at that token's position, so a policy has to read the context.
+Each sample hides a "target object" per end effector: a reconstruction (and RGB-D) token with a
+distinctive feature; the next keypose sits at that token's position, with a yaw, closedness and
+head yaw that follow from it, so a policy has to read the context (and can generalise to new samples).
 """
 from __future__ import annotations
-
-import math
 
 import torch
 
@@ -37,8 +36,14 @@ def synthetic_sample(index: int, feature_dim: int, num_eef: int = 1, has_head: b
         mask[-max(n // 8, 0):] = False  # some padding, as the dataset builder produces
         mask[:num_eef] = True
         sample.update({f"{prefix}_xyz": xyz, f"{prefix}_feat": feat, f"{prefix}_mask": mask})
-    quat = torch.randn(num_eef, 4, generator=g)
-    yaw = (torch.rand((), generator=g) * 2 - 1) * math.pi / 2
+    # learnable from the scene: gripper yaw points at the target from the box centre, the gripper
+    # closes on targets in the +x half, and the head looks towards the first target
+    centre = (low + high) / 2
+    angle = torch.atan2(target_pos[:, 1] - centre[1], target_pos[:, 0] - centre[0])
+    half = angle / 2
+    quat = torch.stack([half.cos(), torch.zeros_like(half), torch.zeros_like(half), half.sin()], -1)
+    closed = (target_pos[:, 0] > centre[0]).float()
+    yaw = angle[0] / 2
     hist_pos = points(history * num_eef).reshape(history, num_eef, 3)
     hist_quat = torch.randn(history, num_eef, 4, generator=g)
     sample.update(
@@ -46,7 +51,7 @@ def synthetic_sample(index: int, feature_dim: int, num_eef: int = 1, has_head: b
         history_closedness=(torch.rand(history, num_eef, generator=g) > 0.5).float(),
         history_head_yaw=torch.zeros(history) if not has_head else torch.rand(history, generator=g) - 0.5,
         target_pos=target_pos, target_rot6d=quat_to_rot6d(quat),
-        target_closedness=(torch.rand(num_eef, generator=g) > 0.5).float(),
+        target_closedness=closed,
         target_head_yaw=yaw if has_head else torch.zeros(()))
     return sample
 

@@ -39,7 +39,6 @@ class FeatureGrid:
         self._dir = np.full((0, 0, 0), -1, dtype=np.int32)
         self._dir_lo = np.zeros(3, dtype=np.int64)
         self._slots = np.full((0, _VOX_PER_BRICK), -1, dtype=np.int32)
-        self._stamp = np.zeros(0, dtype=np.int32)
         self._num_bricks = 0
         self._feats = np.zeros((0, self.feature_dim), dtype=self.dtype)
         self._count = 0
@@ -53,7 +52,7 @@ class FeatureGrid:
 
     def nbytes(self) -> int:
         """Bytes of every array the grid holds (allocated capacity, not just used rows)."""
-        return self._dir.nbytes + self._slots.nbytes + self._stamp.nbytes + self._feats.nbytes
+        return self._dir.nbytes + self._slots.nbytes + self._feats.nbytes
 
     # ------------------------------------------------------------------ addressing
 
@@ -78,14 +77,13 @@ class FeatureGrid:
         self._dir, self._dir_lo = grown, new_lo
 
     def _add_bricks(self, count: int) -> np.ndarray:
-        """Ids for `count` new bricks, growing the slot table (and its scratch) by doubling."""
+        """Ids for `count` new bricks, growing the slot table by doubling."""
         need = self._num_bricks + count
         if need > len(self._slots):
             cap = max(need, 2 * len(self._slots), 64)
             slots = np.full((cap, _VOX_PER_BRICK), -1, dtype=np.int32)
             slots[:self._num_bricks] = self._slots[:self._num_bricks]
             self._slots = slots
-            self._stamp = np.zeros(cap * _VOX_PER_BRICK, dtype=np.int32)
         ids = np.arange(self._num_bricks, need, dtype=np.int32)
         self._num_bricks = need
         return ids
@@ -116,11 +114,20 @@ class FeatureGrid:
         local = ((keys[0] & 7) << 6) | ((keys[1] & 7) << 3) | (keys[2] & 7)
         return np.where(ids >= 0, ids.astype(np.int64) * _VOX_PER_BRICK + local, -1)
 
-    def first_occurrence(self, address: np.ndarray) -> np.ndarray:
-        """Bool mask keeping one entry per distinct address (all >= 0): O(n), no sort."""
-        order = np.arange(len(address), dtype=np.int32)
-        self._stamp[address] = order        # duplicates: the last write wins ...
-        return self._stamp[address] == order  # ... and only that entry reads its own index back
+    def locate_cells(self, cells: np.ndarray, cell: int, cell_index: np.ndarray, offset: np.ndarray):
+        """Flat addresses (int64) of voxels given as (cell, offset) pairs, allocating bricks.
+
+        cells (3, m) int32 keys of `cell`-voxel cubes (cell divides BRICK); voxel i is offset[i]
+        (0..cell^3-1, x-major) inside cells[:, cell_index[i]]. One directory lookup per cell."""
+        used = np.zeros(cells.shape[1], dtype=bool)
+        used[cell_index] = True
+        remap = np.cumsum(used) - 1                     # cell index -> index among used cells
+        corners = cells[:, used] * cell
+        base = self.locate(corners, allocate=True)      # brick id * 512 + the corner's offset
+        o = np.stack(np.meshgrid(*[np.arange(cell)] * 3, indexing="ij")).reshape(3, -1)
+        # Inside a brick the local index (x<<6 | y<<3 | z) is additive over corner + offset.
+        local = (o[0] << 6) | (o[1] << 3) | o[2]
+        return base[remap[cell_index]] + local[offset]
 
     def rows(self, address: np.ndarray) -> np.ndarray:
         """Feature row of each address (-1: no feature yet, or address -1)."""
@@ -178,19 +185,20 @@ class FeatureGrid:
             # Overwrite: copy whole rows of the already-cast feature image.
             self._row_view(self._feats)[rows] = np.take(self._row_view(stored), pixel_rows)
             return
-        measured = np.take(table, pixel_rows, axis=0)
-        old = ~new
-        measured[old] *= alpha
-        measured[old] += (1.0 - alpha) * self.features(rows[old])
-        self._feats[rows] = torch.from_numpy(measured).to(_TORCH[self.dtype]).numpy()
+        old = self.features(rows)                    # new rows read as zeros; their weight is 1
+        weight = np.where(new, np.float32(1.0), np.float32(alpha))[:, None]
+        blended = np.take(table, pixel_rows, axis=0)
+        blended -= old
+        blended *= weight
+        blended += old                               # = alpha * m + (1 - alpha) * f
+        stored = torch.from_numpy(blended).to(_TORCH[self.dtype]).numpy()
+        self._row_view(self._feats)[rows] = self._row_view(stored)
 
     # ------------------------------------------------------------------ queries
 
     def features(self, rows: np.ndarray) -> np.ndarray:
         """(n, F) float32 features of rows (all >= 0)."""
-        picked = self._feats[rows]
-        if picked.dtype == np.float32:
-            return picked
+        picked = np.take(self._row_view(self._feats), rows).view(self.dtype).reshape(len(rows), self.feature_dim)
         return torch.from_numpy(picked).to(torch.float32).numpy()
 
     def nearest(self, points: np.ndarray) -> np.ndarray:

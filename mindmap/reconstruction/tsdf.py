@@ -124,25 +124,26 @@ class FeatureTSDF:
     def _fuse_features(self, clean, valid, features, k, pose) -> None:
         cfg = self.cfg
         stride = fusion.pixel_stride(clean, valid, min(k[0, 0], k[1, 1]), cfg.voxel_size)
-        keys = fusion.band_samples(clean, valid, k, pose, cfg.voxel_size, cfg.truncation_voxels, stride)
-        if self.workspace is not None and cfg.crop_to_workspace:
-            keys = keys[:, self._in_workspace(keys)]
-        if keys.shape[1] == 0:
+        cells = fusion.band_cells(clean, valid, k, pose, cfg.voxel_size, cfg.truncation_voxels, stride)
+        crop = self.workspace is not None and cfg.crop_to_workspace
+        if crop:   # cull whole cells first: their voxels need not be tested
+            cells = cells[:, self._in_workspace(cells, fusion.CELL)]
+        cell, offset, u, v = fusion.band_voxels(cells, clean, k, pose, cfg.voxel_size, self.trunc)
+        if crop:
+            inside = self._in_workspace(fusion.voxel_keys(cells, cell, offset))
+            cell, offset, u, v = cell[inside], offset[inside], u[inside], v[inside]
+        if len(cell) == 0:
             return
-        address = self._grid.locate(keys, allocate=True)
-        first = self._grid.first_occurrence(address)
-        keys, address = keys.compress(first, axis=1), address[first]
-        keep, u, v = fusion.band_test(keys, clean, valid, k, pose, cfg.voxel_size, self.trunc)
-        address = address[keep]
+        address = self._grid.locate_cells(cells, fusion.CELL, cell, offset)
         rows = fusion.feature_index(u, v, clean.shape, features.shape[:2])
         self._grid.fuse(address, features.reshape(-1, self.feature_dim), rows, cfg.blend_alpha)
 
-    def _in_workspace(self, keys: np.ndarray) -> np.ndarray:
-        """Voxels whose cube touches the workspace box dilated by one voxel (vertices on the box
-        boundary still find a neighbour)."""
+    def _in_workspace(self, keys: np.ndarray, cell: int = 1) -> np.ndarray:
+        """Which keys (3, n) of `cell`-voxel cubes touch the workspace box dilated by one voxel
+        (so that vertices on the box boundary still find a feature voxel)."""
         vs = self.cfg.voxel_size
-        lo = np.floor(self.workspace[:3] / vs).astype(np.int64) - 1
-        hi = np.floor(self.workspace[3:] / vs).astype(np.int64) + 1
+        lo = (np.floor(self.workspace[:3] / vs).astype(np.int64) - 1) // cell
+        hi = (np.floor(self.workspace[3:] / vs).astype(np.int64) + 1) // cell
         return ((keys >= lo[:, None]) & (keys <= hi[:, None])).all(axis=0)
 
     # ------------------------------------------------------------------ queries

@@ -37,6 +37,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede any mujoco import
 
+import contextlib
 import subprocess
 import sys
 
@@ -142,6 +143,18 @@ def subtree_bodies(model, roots: list[int]) -> set[int]:
 
 # ---------------------------------------------------------------- the robosuite environment wrapper
 
+@contextlib.contextmanager
+def sim_timestep(dt: float):
+    """robosuite reads its physics timestep from a module macro when building models and controllers."""
+    import robosuite.macros as macros
+    old = macros.SIMULATION_TIMESTEP
+    macros.SIMULATION_TIMESTEP = dt
+    try:
+        yield
+    finally:
+        macros.SIMULATION_TIMESTEP = old
+
+
 def _manipulation_env_class():
     from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
     from robosuite.models.tasks import ManipulationTask
@@ -187,6 +200,7 @@ class RobosuiteTaskEnv:
     yaw_tol_deg: float = 1.0        # degrees (head yaw, humanoid)
     closed_tol: float = 0.2         # closedness units
     control_freq: int = 20          # Hz
+    sim_timestep: float = 0.002     # physics step, seconds (robosuite's macro, applied while building)
     settle_steps: int = 5           # physics-only control steps after placing objects
 
     def __init__(self, spec: TaskSpec, task_cfg, render: bool = True):
@@ -197,10 +211,11 @@ class RobosuiteTaskEnv:
         self.seed: int | None = None
         self.steps = 0  # control steps since reset
         Scene = _manipulation_env_class()
-        self.rs = Scene(self, robots=self.robot, controller_configs=self.controller_config(),
-                        initialization_noise=None, use_camera_obs=False, has_renderer=False,
-                        has_offscreen_renderer=False, hard_reset=False, ignore_done=True,
-                        control_freq=self.control_freq, horizon=10_000, renderer="mujoco")
+        with sim_timestep(self.sim_timestep):
+            self.rs = Scene(self, robots=self.robot, controller_configs=self.controller_config(),
+                            initialization_noise=None, use_camera_obs=False, has_renderer=False,
+                            has_offscreen_renderer=False, hard_reset=False, ignore_done=True,
+                            control_freq=self.control_freq, horizon=10_000, renderer="mujoco")
         self._disable_observables()
         self.sim = self.rs.sim
         self._warm_numba(in_process=not render or not _GL_CREATED)
@@ -256,7 +271,8 @@ class RobosuiteTaskEnv:
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
         self.rs.hard_reset = self.needs_hard_reset(self.seed)
-        self.rs.reset()  # calls place_objects(self.rng) inside
+        with sim_timestep(self.sim_timestep):  # a hard reset rebuilds the model from the macro
+            self.rs.reset()  # calls place_objects(self.rng) inside
         self.sim = self.rs.sim
         if self.rs.hard_reset:
             ensure_render_context(self.sim)  # a new sim: new context, flags re-applied

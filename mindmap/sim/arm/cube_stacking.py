@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 from mindmap.sim.arm.expert import PickPlaceExpert, PickPlaceStep
-from mindmap.sim.arm.panda import TABLE_TOP, PandaTaskEnv
+from mindmap.sim.arm.panda import TABLE_TOP, PandaTaskEnv, enable_torsional_friction
 
 HALF = 0.025                    # cube half size, metres
-MIN_SEP = 0.22                  # minimum distance between cube centres, metres
-REGION = ((-0.22, 0.12), (-0.28, 0.28))   # x, y spawn ranges (world metres), reachable by the Panda
+MIN_SEP = 0.20                  # minimum distance between cube centres, metres
+REGION = ((-0.15, 0.10), (-0.26, 0.26))   # x, y spawn ranges (world metres): the hand can stow everywhere
 ORDER = ("red", "green", "blue")          # bottom to top
 COLOURS = {"red": (0.85, 0.1, 0.1, 1), "green": (0.1, 0.75, 0.2, 1), "blue": (0.15, 0.3, 0.9, 1)}
 
@@ -23,7 +23,9 @@ class CubeStackingEnv(PandaTaskEnv):
     def build_objects(self) -> list:
         from robosuite.models.objects import BoxObject
         self.cubes = {c: BoxObject(name=f"cube_{c}", size=[HALF] * 3, rgba=COLOURS[c], density=300.0,
-                                   friction=(1.5, 5e-3, 1e-4)) for c in ORDER}
+                                   friction=(1.5, 0.01, 1e-4)) for c in ORDER}
+        for cube in self.cubes.values():
+            enable_torsional_friction(cube)
         return list(self.cubes.values())
 
     def place_objects(self, rng: np.random.Generator) -> None:
@@ -80,7 +82,8 @@ class CubeStackingExpert(PickPlaceExpert):
                                  grasp_dz=0.0, symmetric=np.pi / 2)
             yield from self.pick(pick)
             place = lambda b=below: env.cube_pos(b) + np.array([0.0, 0.0, 2 * HALF + 0.004])
-            yield from self.carry_and_place(place, place_yaw=lambda b=below: env.cube_yaw(b), symmetric=np.pi / 2)
+            yield from self.carry_and_place(place, place_yaw=lambda b=below: env.cube_yaw(b), symmetric=np.pi / 2,
+                                            obj_pos=lambda c=colour: env.cube_pos(c))
             env.placed.append(colour)
 
 

@@ -12,17 +12,24 @@ from typing import Callable, Iterator
 import numpy as np
 
 from mindmap.sim.api import Keypose
-from mindmap.sim.arm.panda import DOWN_MAT, TABLE_TOP, rot_x, yaw_down_quat
+from mindmap.sim.arm.panda import DOWN_MAT, TABLE_TOP, rot_x, rot_z, yaw_down_quat
 from mindmap.sim.robosuite_env import mat_from_quat_wxyz, quat_wxyz_from_mat
 
 CARRY_Z = TABLE_TOP + 0.30         # carry height of the grip site, world metres
-APPROACH_DZ = 0.10                 # pre-grasp / pre-place height above the target, metres
-STOW_ANGLE = np.radians(120.0)     # carrying: hand rolled about world x, wrist camera looks +y and 30 deg up
+APPROACH_DZ = 0.10                 # pre-grasp height above the object, metres
+PREPLACE_DZ = 0.12                 # unstow ends this high above the place pose: the stowed object clears walls
+STOW_ANGLE = np.radians(120.0)     # carrying: hand rolled so the wrist camera looks sideways and 30 deg up
+ROBOT_BASE_XY = np.array([-0.56, 0.0])  # Panda base on the table edge (world metres)
 
 
-def stow_quat(angle: float = STOW_ANGLE) -> np.ndarray:
-    """Pointing-down orientation rotated about world x: the camera's view leaves the table (fov 75 deg)."""
-    return quat_wxyz_from_mat(rot_x(angle) @ DOWN_MAT)
+def stow_quat(pos, angle: float = STOW_ANGLE) -> np.ndarray:
+    """Pointing-down orientation rolled by `angle` about the radial axis (robot base -> hand, horizontal).
+
+    The wrist camera (fov 75 deg) then looks tangentially and 30 deg above the horizon: off the table.
+    Rolling about the radial axis is what the Panda's wrist reaches reliably across the workspace.
+    """
+    a = float(np.arctan2(pos[1] - ROBOT_BASE_XY[1], pos[0] - ROBOT_BASE_XY[0]))
+    return quat_wxyz_from_mat(rot_z(a) @ rot_x(angle) @ rot_z(-a) @ DOWN_MAT)
 
 
 def nearest_yaw(yaw: float, symmetric: float, reference: float = 0.0) -> float:
@@ -83,16 +90,29 @@ class PickPlaceExpert:
         rot = mat_from_quat_wxyz(self.env.robot_state().quat[0])
         self._grasp_offset = rot.T @ (step.obj_pos() - self.env.eef_pos())  # object in the grip-site frame
         eef = self.env.eef_pos()
-        yield "lift", self.kp([eef[0], eef[1], CARRY_Z], stow_quat(), 1.0)  # lift and stow in one move
+        yield "lift", self.kp([eef[0], eef[1], CARRY_Z], stow_quat(eef), 1.0)  # lift and stow in one move
 
     def carry_and_place(self, place_pos: Callable[[], np.ndarray], place_yaw: Callable[[], float],
-                        symmetric: float = np.pi, yaw_offset: float = 0.0):
-        """place_pos(): where the carried object's reference point must end up (world metres)."""
+                        symmetric: float = np.pi, yaw_offset: float = 0.0, obj_pos: Callable | None = None):
+        """place_pos(): where the carried object's reference point must end up (world metres).
+
+        obj_pos() (the carried object's reference point) re-measures the grasp offset before each placing
+        keypose, so slip in the fingers during stow/unstow does not move the placement.
+        """
         yaw = nearest_yaw(place_yaw() + yaw_offset, symmetric, reference=self._yaw)
         down = yaw_down_quat(yaw)
-        goal = place_pos() - mat_from_quat_wxyz(down) @ self._grasp_offset
-        yield "transport", self.kp([goal[0], goal[1], CARRY_Z], stow_quat(), 1.0)
-        yield "place", self.kp(goal + [0.0, 0.0, 0.03], down, 1.0)  # unstow while descending
-        yield "place", self.kp(goal, down, 1.0)
-        yield "release", self.kp(goal, down, 0.0)
-        yield "retreat", self.kp(goal + [0.0, 0.0, APPROACH_DZ], down, 0.0)
+        rot_down = mat_from_quat_wxyz(down)
+
+        def goal() -> np.ndarray:
+            if obj_pos is not None:
+                rot = mat_from_quat_wxyz(self.env.robot_state().quat[0])
+                self._grasp_offset = rot.T @ (obj_pos() - self.env.eef_pos())
+            return place_pos() - rot_down @ self._grasp_offset
+
+        g = goal()
+        yield "transport", self.kp([g[0], g[1], CARRY_Z], stow_quat(g), 1.0)
+        yield "place", self.kp(goal() + [0.0, 0.0, PREPLACE_DZ], down, 1.0)  # unstow while descending
+        g = goal()
+        yield "place", self.kp(g, down, 1.0)
+        yield "release", self.kp(g, down, 0.0)
+        yield "retreat", self.kp(g + [0.0, 0.0, APPROACH_DZ], down, 0.0)

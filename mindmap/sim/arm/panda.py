@@ -36,13 +36,34 @@ def yaw_down_quat(yaw: float) -> np.ndarray:
     return quat_wxyz_from_mat(rot_z(yaw) @ DOWN_MAT)
 
 
+def look_at(eye, target) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo camera pose (pos, w-x-y-z quat) at `eye` looking at `target` (MuJoCo cameras look along -z)."""
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    back = eye - target
+    back /= np.linalg.norm(back)
+    right = np.cross([0.0, 0.0, 1.0], back)
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)
+    return eye, quat_wxyz_from_mat(np.stack([right, up, back], axis=1))
+
+
+def enable_torsional_friction(mj_obj) -> None:
+    """condim 4 on the object's collision geoms: the fingers resist it pivoting while the hand rolls."""
+    for geom in mj_obj.get_obj().iter("geom"):
+        if geom.get("group") != "1":  # group 1 = robosuite's visual-only copies
+            geom.set("condim", "4")
+
+
 class PandaTaskEnv(RobosuiteTaskEnv):
     robot = "Panda"
     ego_camera = "robot0_eye_in_hand"
-    external_camera = "agentview"
+    external_camera = "mindmap_external"   # added in build_arena: front-top view of the whole table
     pos_tol = 0.001
     rot_tol_deg = 1.0
-    finger_speed_tol = 0.01             # rad/s or m/s: fingers count as settled below this
+    sim_timestep = 0.005                # 2.5x cheaper than robosuite's 0.002; grasps stay stable (measured)
+    finger_speed_tol = 0.01             # m/s: fingers count as settled below this
+    min_gripper_steps = 4               # control steps after a gripper command before it can count as done
+    open_width = 0.075                  # metres between the finger joints when fully open (max ~0.08)
 
     def controller_config(self) -> dict:
         from robosuite.controllers import load_composite_controller_config
@@ -59,10 +80,13 @@ class PandaTaskEnv(RobosuiteTaskEnv):
         robot_model.set_base_xpos(robot_model.base_xpos_offset["table"](TABLE_SIZE[0]))
         arena = TableArena(table_full_size=TABLE_SIZE, table_friction=(1.0, 5e-3, 1e-4), table_offset=TABLE_OFFSET)
         arena.set_origin([0, 0, 0])
+        pos, quat = look_at((1.05, 0.0, 1.75), (-0.1, 0.0, TABLE_TOP))
+        arena.set_camera("mindmap_external", pos=list(pos), quat=list(quat), camera_attribs={"fovy": "50"})
         return arena
 
     def on_reset(self) -> None:
         self._closedness = 0.0
+        self._gripper_changed_at = -10**6
         robot = self.rs.robots[0]
         self._eef_site = robot.eef_site_id["right"]
         self._finger_qvel = np.asarray(robot._ref_gripper_joint_vel_indexes["right"])
@@ -74,11 +98,18 @@ class PandaTaskEnv(RobosuiteTaskEnv):
                        closedness=np.array([self._closedness]), head_yaw=0.0)
 
     def action_for(self, target: Keypose) -> np.ndarray:
-        self._closedness = float(np.clip(target.closedness[0], 0.0, 1.0))
+        closedness = float(np.clip(target.closedness[0], 0.0, 1.0))
+        if (closedness >= 0.5) != (self._closedness >= 0.5):
+            self._gripper_changed_at = self.steps  # the fingers need a few steps before they even move
+        self._closedness = closedness
         grip = 1.0 if self._closedness >= 0.5 else -1.0   # robosuite: -1 open, +1 close
         return np.concatenate([target.pos[0], rotvec_from_quat_wxyz(target.quat[0]), [grip]])
 
     def grippers_settled(self) -> bool:
+        if self.steps - self._gripper_changed_at < self.min_gripper_steps:
+            return False
+        if self._closedness < 0.5 and self.finger_opening() < self.open_width:
+            return False  # still opening: leaving now would drag the released object along
         return bool(np.all(np.abs(self.sim.data.qvel[self._finger_qvel]) < self.finger_speed_tol))
 
     def finger_opening(self) -> float:

@@ -20,6 +20,7 @@ are side grasps of a vertical cylinder in the handshake orientation; the idle ha
 """
 from __future__ import annotations
 
+import os
 from typing import Iterator
 
 import numpy as np
@@ -32,6 +33,7 @@ BASE_POS = (0.0, 0.0, 0.95)            # robot base (pelvis) world position, met
 EEF_SITES = ("gripper0_right_grip_site", "gripper0_left_grip_site")
 ARMS = ("right", "left")
 HEAD_YAW_LIMIT = np.radians(88.0)       # joint range is +-90 deg; stay clear of the stop
+ARM_KP = float(os.environ.get("MINDMAP_GR1_KP", 1000.0))  # OSC stiffness; robosuite's 150 leaves cm-level sag near the midline
 MAX_STEP_POS = 0.04                     # setpoint advance per control step, metres (0.8 m/s at 20 Hz)
 MAX_STEP_ROT = 0.20                     # setpoint advance per control step, radians
 EXTERNAL_CAMERA = "external_view"
@@ -86,6 +88,7 @@ def gr1_controller_config() -> dict:
     for arm in ARMS:
         cfg["body_parts"][arm]["input_type"] = "absolute"
         cfg["body_parts"][arm]["input_ref_frame"] = "world"
+        cfg["body_parts"][arm]["kp"] = ARM_KP
     cfg["body_parts"]["head"]["input_type"] = "absolute"
     cfg["body_parts"]["torso"]["input_type"] = "absolute"  # zeros hold the torso upright
     for part in ("base", "legs"):  # GR1FixedLowerBody has neither: avoids robosuite's warnings
@@ -108,7 +111,7 @@ class Gr1TaskEnv(RobosuiteTaskEnv):
     rot_tol_deg = 10.0
     yaw_tol_deg = 1.0
     closed_tol = 0.2
-    finger_speed_tol = 0.05             # rad/s: the hands count as settled below this
+    finger_speed_tol = 0.3              # rad/s: the hands count as settled below this
 
     def controller_config(self) -> dict:
         return gr1_controller_config()
@@ -228,7 +231,7 @@ def quat_mat(q) -> np.ndarray:
 
 # Object axis relative to the grip site at grasp, in the grip frame (metres): along the fingers
 # (-y) and in front of the palm (+z). Calibrated for a ~17 mm radius cylinder.
-GRASP_IN_HAND = np.array([0.0, -0.065, 0.045])
+GRASP_IN_HAND = np.array([float(v) for v in os.environ.get("MINDMAP_GRASP", "0 -0.08 0.065").split()])
 PREGRASP_BACKOFF = 0.09          # pre-grasp: this far further from the object along -palm normal, metres
 LIFT_DZ = 0.12                   # lift height above the grasp, metres
 GRASP_YAW = {"right": np.radians(25.0), "left": np.radians(-25.0)}   # fingers point forward-inward
@@ -324,5 +327,6 @@ class HumanoidExpert:
         low = np.array([target_axis_point[0], target_axis_point[1], target_axis_point[2] + drop_dz])
         yield self.kp("place", arm, low - grasp_offset_world(arm, az), hand_quat(arm, az), 1.0)
         yield self.kp("release", arm, closed=0.0)
-        back = self.pos[e] - 0.08 * np.array([np.cos(az), np.sin(az), 0.0]) + [0.0, 0.0, 0.05]
-        yield self.kp("retreat", arm, back)
+        away = self.pos[e] - 0.08 * palm_normal(arm, az)  # palm off the object before rising
+        yield self.kp("retreat", arm, away)
+        yield self.kp("retreat", arm, away + [0.0, 0.0, 0.08])

@@ -13,18 +13,18 @@ import numpy as np
 
 from mindmap.sim.humanoid.gr1 import Gr1TaskEnv, HumanoidExpert, fixed_box, open_box
 
-TABLE_TOP = 1.00                       # metres
+TABLE_TOP = 1.04                       # metres
 TABLE_CENTRE = (0.44, 0.0)             # table centre (x, y)
 TABLE_HALF = (0.14, 0.22)              # half extents (x, y)
 STICK_R, STICK_HALF = 0.017, 0.10      # candle cylinder radius and half length
 DISC_R, DISC_HALF = 0.035, 0.006       # candlestick foot
 GRASP_Z = 0.06                         # grasp height above the table top, metres
-STICK_X, STICK_Y = (0.37, 0.41), (-0.04, 0.04)
-BIN_INNER, BIN_H, BIN_WALL = 0.085, 0.10, 0.01   # inner half width, height, wall thickness
+STICK_X, STICK_Y = (0.34, 0.37), (-0.03, 0.03)
+BIN_INNER, BIN_H, BIN_WALL = 0.11, 0.10, 0.01    # inner half width, height, wall thickness
 BIN_TOP = 1.00                         # rim height
-PEDESTAL_HALF = 0.11
+PEDESTAL_HALF = 0.13
 BIN_AZ_DEG = (60.0, 100.0)             # |azimuth| range of the bin centre, degrees
-BIN_R = (0.50, 0.56)                   # radius range of the bin centre, metres
+BIN_R = (0.52, 0.58)                   # radius range of the bin centre, metres
 SCAN_YAW = np.radians(80.0)
 FAR = (5.0, 5.0, -1.0)                 # parking spot for unused static bodies
 
@@ -71,7 +71,7 @@ class StickInBinEnv(Gr1TaskEnv):
         return bool(np.all(np.abs(d[:2]) < BIN_INNER) and self.stick_pos()[2] < BIN_TOP + 0.05)
 
     def held(self) -> bool:
-        return any(self.touching(a, self.stick) for a in ("right", "left"))
+        return any(self.is_grasping(a, self.stick) for a in ("right", "left"))
 
     def success(self) -> bool:
         return self.in_bin() and not self.held()
@@ -103,7 +103,7 @@ class StickInBinExpert(HumanoidExpert):
         target = env.bin_centre.copy()
         target[2] = BIN_TOP
         yield from self.carry_to(env.side, target, carry_z=TABLE_TOP + GRASP_Z + 0.12 + 0.03,
-                                 drop_dz=STICK_HALF + 0.02)
+                                 drop_dz=GRASP_Z - 0.02)  # stick foot 2 cm below the rim
 
 
 ENV_CLASS = StickInBinEnv

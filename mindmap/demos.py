@@ -1,0 +1,110 @@
+"""Generate expert demonstrations: `python -m mindmap.demos --task T --num N --out DIR [--seed-offset S]`.
+
+One HDF5 file per successful episode (mindmap.data.demo_file), named by seed and written atomically, so
+a rerun resumes: finished seeds are not redone. Episode i tries seed demo_seed_offset + i; seeds whose
+expert episode fails are listed in DIR/skipped.json and skipped on reruns; only successes count toward N.
+Evaluation seeds (EvalConfig.seed_offset = 1_000_000) are disjoint from these by construction.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from mindmap.config import ConfigError, ExperimentConfig
+from mindmap.registry import RegistryError
+
+MAX_ATTEMPT_FACTOR = 3   # give up after 3 * num + 10 seeds: an expert that fails that often is broken
+
+
+def _load_skipped(out_dir: Path) -> dict[str, str]:
+    path = out_dir / "skipped.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def _save_skipped(out_dir: Path, skipped: dict[str, str]) -> None:
+    tmp = out_dir / "skipped.json.tmp"
+    tmp.write_text(json.dumps(skipped, indent=1, sort_keys=True))
+    os.replace(tmp, out_dir / "skipped.json")
+
+
+def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None = None,
+                   progress: bool = True) -> list[Path]:
+    """Make sure `out_dir` holds `num` (default cfg.task.num_demos) successful demos; return their paths."""
+    from tqdm import tqdm
+
+    from mindmap.data.demo_file import episode_filename, episode_from_record, write_episode
+    from mindmap.sim import get_task
+    from mindmap.sim.executor import run_expert_episode
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    num = cfg.task.num_demos if num is None else int(num)
+    spec = get_task(cfg.task.name)
+    skipped = _load_skipped(out_dir)
+    done: list[Path] = []
+    env = None
+    bar = tqdm(total=num, desc=f"demos {cfg.task.name}", unit="demo", disable=not progress)
+    try:
+        for i in range(MAX_ATTEMPT_FACTOR * num + 10):
+            if len(done) >= num:
+                break
+            seed = cfg.task.demo_seed_offset + i
+            path = out_dir / episode_filename(seed)
+            if path.exists():
+                done.append(path)
+                bar.update(1)
+                continue
+            if str(seed) in skipped:
+                continue
+            if env is None:
+                env = spec.make_env(cfg.task)  # built lazily: a fully resumed run never starts MuJoCo
+            env.reset(seed)
+            rec = run_expert_episode(env, spec.make_expert(env), cfg.task, record=True)
+            if not rec.success:
+                skipped[str(seed)] = rec.failure_reason or "failed"
+                _save_skipped(out_dir, skipped)
+                continue
+            write_episode(path, episode_from_record(rec, spec.num_eef, spec.has_head))
+            done.append(path)
+            bar.update(1)
+    finally:
+        bar.close()
+        if env is not None:
+            env.close()
+    if len(done) < num:
+        raise RuntimeError(f"{cfg.task.name}: only {len(done)} of {num} demos after "
+                           f"{MAX_ATTEMPT_FACTOR * num + 10} seeds ({len(skipped)} failed, see skipped.json)")
+    return done
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m mindmap.demos", description=__doc__.splitlines()[0])
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--num", type=int, default=None, help="successful demos (default task.num_demos)")
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--seed-offset", type=int, default=None, help="first seed (task.demo_seed_offset)")
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args(argv)
+    from mindmap.variants import build_config
+    overrides = list(args.overrides)
+    if args.seed_offset is not None:
+        overrides.append(f"task.demo_seed_offset={args.seed_offset}")
+    try:
+        cfg = build_config(task=args.task, preset=args.preset, overrides=overrides)
+    except (ConfigError, RegistryError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    start = time.time()
+    paths = generate_demos(cfg, args.out, num=args.num)
+    minutes = (time.time() - start) / 60
+    print(f"{len(paths)} demos of {cfg.task.name} in {args.out} ({minutes:.1f} min)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

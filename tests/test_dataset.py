@@ -1,0 +1,154 @@
+"""Dataset builder on analytic demos: shapes, masks, no leakage from the future, cache reuse and
+rebuild, and back-projection that puts an object's feature pixels where the object is."""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mindmap.data.builder import build_dataset, is_complete, load_meta
+from mindmap.data.dataset import KeyposeDataset
+from mindmap.data.demo_file import CameraSeries, Episode, episode_filename, read_episode, write_episode
+from mindmap.data.tokens import history_indices
+from mindmap.reconstruction.synthetic import Box, Scene, intrinsics_matrix, look_at, render
+from mindmap.variants import build_config
+
+TABLE_Z = 0.8
+RED_BOX = Box((0.05, 0.05, TABLE_Z), (0.13, 0.13, TABLE_Z + 0.08))
+SIZE = 64
+
+
+def synthetic_episode(seed: int, box: Box = RED_BOX, frames: int = 10, moved_after: int | None = None) -> Episode:
+    """A camera orbiting a table with one red box; from frame `moved_after` on, the box jumps away."""
+    K = intrinsics_matrix(SIZE, SIZE, 60.0)
+    rgb, depth, poses = [], [], []
+    for t in range(frames):
+        b = box if moved_after is None or t < moved_after else Box((-0.3, -0.3, TABLE_Z), (-0.22, -0.22, TABLE_Z + 0.08))
+        a = np.deg2rad(-30 + 60 * t / (frames - 1))
+        pose = look_at((0.6 * np.cos(a), 0.6 * np.sin(a), TABLE_Z + 0.5), (0.0, 0.0, TABLE_Z))
+        d, ids, _ = render(Scene(plane_z=TABLE_Z, boxes=(b,)), K, pose, SIZE, SIZE)
+        colour = np.where((ids == 1)[..., None], [230, 20, 20], [128, 128, 128]).astype(np.uint8)
+        rgb.append(colour), depth.append(d), poses.append(pose)
+    zeros = np.zeros((frames, SIZE, SIZE), bool)
+    ego = CameraSeries(rgb=np.stack(rgb), depth=np.stack(depth), intrinsics=np.repeat(K[None], frames, 0),
+                       cam_to_world=np.stack(poses), robot_mask=zeros, cue_mask=np.stack([r[..., 0] > 200 for r in rgb]))
+    reached = np.array([0, 3, 6, 9])
+    kp_pos = np.array([[[0.0, 0.0, 1.1 + 0.01 * k]] for k in range(4)], np.float32)
+    quat = np.tile(np.array([0.0, 1.0, 0.0, 0.0], np.float32), (4, 1, 1))
+    return Episode(task="cube_stacking", seed=seed, success=True, num_eef=1, has_head=False, ego=ego, external=ego,
+                   eef_pos=np.zeros((frames, 1, 3), np.float32), eef_quat=np.tile(quat[:1], (frames, 1, 1)),
+                   closedness=np.zeros((frames, 1), np.float32), head_yaw=np.zeros(frames, np.float32),
+                   step=np.arange(frames) * 2, kp_pos=kp_pos, kp_quat=quat,
+                   kp_closedness=np.array([[0], [1], [1], [0]], np.float32), kp_head_yaw=np.zeros(4, np.float32),
+                   reached_frame=reached)
+
+
+def config(**sets):
+    overrides = ["features.extractor=rgb", "features.input_size=56", "reconstruction.num_vertices=256",
+                 "reconstruction.sample_stride=1"] + [f"{k}={v}" for k, v in sets.items()]
+    return build_config("cube_stacking", "mindmap", preset="smoke", overrides=overrides)
+
+
+@pytest.fixture()
+def demos(tmp_path):
+    for seed in (0, 1):
+        write_episode(tmp_path / "demos" / episode_filename(seed), synthetic_episode(seed))
+    return tmp_path / "demos"
+
+
+def test_history_indices_pad_and_target():
+    reached = np.array([0, 3, 6, 9])
+    assert history_indices(reached, 0, 3)[0].tolist() == [0, 0, 0] and history_indices(reached, 0, 3)[1] == 1
+    assert history_indices(reached, 7, 3)[0].tolist() == [0, 1, 2] and history_indices(reached, 7, 3)[1] == 3
+    assert history_indices(reached, 9, 3) is None  # nothing left to predict after the last keypose
+
+
+def test_shapes_masks_and_targets(demos, tmp_path):
+    cfg = config()
+    out = build_dataset(cfg, demos, tmp_path / "ds", progress=False)
+    meta = load_meta(out)
+    assert meta["feature_dim"] == 3 and meta["num_samples"] == 2 * 9 and meta["episodes"] == [0, 1]
+    data = KeyposeDataset(out, "all")
+    item = data[0]
+    assert item["rgbd_xyz"].shape == (16, 3) and item["rgbd_feat"].shape == (16, 3) and item["rgbd_mask"].dtype.is_floating_point is False
+    assert item["mesh_xyz"].shape == (256, 3) and item["mesh_mask"].shape == (256,)
+    assert item["history_pos"].shape == (3, 1, 3) and item["history_rot6d"].shape == (3, 1, 6)
+    assert item["target_pos"].shape == (1, 3) and item["target_closedness"].shape == (1,)
+    assert "ext_xyz" not in item  # only the privileged variant stores the external camera
+    assert item["mesh_mask"].sum() > 100 and item["rgbd_mask"].all()
+    # frame 4 lies between keyposes 1 (frame 3) and 2 (frame 6): target is keypose 2
+    ep = read_episode(demos / episode_filename(0))
+    sample4 = data[4]
+    np.testing.assert_allclose(sample4["target_pos"].numpy(), ep.kp_pos[2], atol=1e-6)
+    np.testing.assert_allclose(sample4["history_pos"][-1].numpy(), ep.kp_pos[1], atol=1e-6)
+    # invalid tokens carry no data
+    assert not data.arrays["mesh_xyz"][~data.arrays["mesh_mask"]].any()
+    train, val = KeyposeDataset(out, "train", 0.5), KeyposeDataset(out, "val", 0.5)
+    assert train.episodes == [0] and val.episodes == [1] and len(train) + len(val) == len(data)
+
+
+def test_no_leakage_from_the_future(tmp_path):
+    """Changing what happens after frame 5 must not change any sample at or before frame 5."""
+    for name, moved in (("a", None), ("b", 6)):
+        write_episode(tmp_path / name / episode_filename(0), synthetic_episode(0, moved_after=moved))
+    cfg = config()
+    a = KeyposeDataset(build_dataset(cfg, tmp_path / "a", tmp_path / "ds_a", progress=False), "all")
+    b = KeyposeDataset(build_dataset(cfg, tmp_path / "b", tmp_path / "ds_b", progress=False), "all")
+    frames = a.arrays["frame"]
+    past, future = frames <= 5, frames > 5
+    for key in ("mesh_xyz", "mesh_feat", "rgbd_xyz", "rgbd_feat"):
+        np.testing.assert_array_equal(a.arrays[key][past], b.arrays[key][past])
+    for key in ("mesh_xyz", "mesh_feat", "rgbd_feat"):  # the test can fail: the future does change
+        assert not np.array_equal(a.arrays[key][future], b.arrays[key][future])
+
+
+def test_cache_reuse_and_rebuild_after_corruption(demos, tmp_path):
+    cfg = config()
+    out = build_dataset(cfg, demos, tmp_path / "ds", progress=False)
+    stamps = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    assert build_dataset(cfg, demos, out, progress=False) == out
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == stamps  # a no-op
+    victim = out / "episode_0000001.npz"
+    victim.write_bytes(victim.read_bytes()[:100])  # a truncated file
+    assert not is_complete(out)
+    build_dataset(cfg, demos, out, progress=False)
+    assert is_complete(out) and len(KeyposeDataset(out, "all")) == 18
+
+
+def test_partial_build_resumes(demos, tmp_path):
+    cfg = config()
+    out = build_dataset(cfg, demos, tmp_path / "ds", progress=False)
+    kept = (out / "episode_0000000.npz").read_bytes()
+    # simulate a kill after episode 0 was written: only the partial directory with one episode remains
+    partial = tmp_path / "ds.partial"
+    partial.mkdir()
+    (partial / "episode_0000000.npz").write_bytes(kept)
+    for p in list(out.iterdir()):
+        p.unlink()
+    out.rmdir()
+    build_dataset(cfg, demos, tmp_path / "ds", progress=False)
+    assert (out / "episode_0000000.npz").read_bytes() == kept and is_complete(out)
+
+
+def test_backprojection_puts_red_pixels_on_the_box(demos, tmp_path):
+    # a 16 x 16 feature grid (4 image pixels per feature pixel), so whole feature pixels lie on the box
+    out = build_dataset(config(**{"features.input_size": 224}), demos, tmp_path / "ds", progress=False)
+    data = KeyposeDataset(out, "all")
+    for stream in ("rgbd", "mesh"):
+        xyz = data.arrays[f"{stream}_xyz"].astype(np.float32).reshape(-1, 3)
+        feat = data.arrays[f"{stream}_feat"].astype(np.float32).reshape(-1, 3)
+        mask = data.arrays[f"{stream}_mask"].reshape(-1)
+        red = mask & (feat[:, 0] > 0.85) & (feat[:, 1] < 0.15)
+        assert red.sum() >= 5, (stream, red.sum())
+        distance = Scene(plane_z=None, boxes=(RED_BOX,)).distance(xyz[red].astype(np.float64))
+        assert np.all(distance < 0.02), (stream, distance.max())  # within 2 voxels of the box surface
+        assert np.all(np.abs(xyz[red].mean(0)[:2] - 0.09) < 0.04)
+
+
+def test_external_camera_tokens_and_pca(demos, tmp_path):
+    cfg = replace(config(), model=replace(config().model, external_camera=True))
+    data = KeyposeDataset(build_dataset(cfg, demos, tmp_path / "ds", progress=False), "all")
+    assert data[0]["ext_xyz"].shape == (16, 3)
+    pca_cfg = config(**{"features.extractor": "dinov2_vits14", "features.dim": 4})
+    out = build_dataset(pca_cfg, demos, tmp_path / "ds_pca", progress=False)
+    assert (out / "pca.npz").is_file() and load_meta(out)["feature_dim"] == 4
+    assert KeyposeDataset(out, "all")[0]["mesh_feat"].shape == (256, 4)

@@ -1,0 +1,99 @@
+"""The whole chain demos -> dataset -> train -> eval through the sweep CLI at smoke size: the same
+code path as the real sweep, plus kill-and-resume and a failing run."""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+TINY = ["--preset", "smoke", "--set", "task.max_steps=40", "--set", "eval.episodes=1"]
+
+
+def sweep(tmp_path, *args, **kwargs):
+    cmd = [sys.executable, "-m", "mindmap.sweep", "ablations", "--tasks", "cube_stacking",
+           "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out"), *TINY, *args]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=900, **kwargs)
+
+
+def rows(tmp_path):
+    with open(tmp_path / "out" / "runs.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def done_files(tmp_path):
+    return {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("DONE.json")}
+
+
+@pytest.mark.slow
+def test_smoke_sweep_end_to_end_then_resume(tmp_path):
+    result = sweep(tmp_path, "--variants", "mindmap", "diffuser_actor", "--seeds", "0")
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    table = rows(tmp_path)
+    assert [(r["variant"], r["status"]) for r in table] == [("mindmap", "ok"), ("diffuser_actor", "ok")]
+    assert all(int(r["episodes"]) == 1 for r in table)
+    out = tmp_path / "out"
+    assert (out / "table.md").read_text().count("cube") >= 1 and (out / "success.png").stat().st_size > 1000
+    cache = tmp_path / "cache"
+    assert len(list((cache / "demos").iterdir())) == 1  # demos shared by both variants
+    for stage in ("train", "eval"):
+        assert len([p for p in (cache / stage).iterdir() if p.is_dir()]) == 2
+    ckpt = next((cache / "train").iterdir())
+    for name in ("best.pt", "last.pt", "config.json"):
+        assert (ckpt / name).is_file()
+    # a second invocation finds everything finished and redoes nothing
+    before = done_files(tmp_path)
+    again = sweep(tmp_path, "--variants", "mindmap", "diffuser_actor", "--seeds", "0")
+    assert again.returncode == 0 and "2 already finished, 0 to do" in again.stdout
+    assert done_files(tmp_path) == before and len(rows(tmp_path)) == 2
+
+
+@pytest.mark.slow
+def test_kill_mid_sweep_then_resume(tmp_path):
+    cmd = [sys.executable, "-m", "mindmap.sweep", "ablations", "--tasks", "cube_stacking", "--variants",
+           "mindmap", "--seeds", "0", "1", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out"),
+           *TINY, "--set", "features.extractor=rgb"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    deadline = time.time() + 600
+    try:  # kill as soon as the first run's row is in the CSV: the second run is then mid-flight
+        while time.time() < deadline and proc.poll() is None:
+            if (tmp_path / "out" / "runs.csv").is_file():
+                break
+            time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    first = rows(tmp_path)
+    assert [(r["seed"], r["status"]) for r in first] == [("0", "ok")]
+    finished = done_files(tmp_path)
+    resumed = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=900)
+    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    assert "1 already finished, 1 to do" in resumed.stdout
+    assert [(r["seed"], r["status"]) for r in rows(tmp_path)] == [("0", "ok"), ("1", "ok")]
+    after = done_files(tmp_path)
+    assert all(after[p] == t for p, t in finished.items())  # nothing finished was redone
+
+
+@pytest.mark.slow
+def test_failing_run_is_recorded_and_others_continue(tmp_path):
+    (tmp_path / "broken.py").write_text(textwrap.dedent('''
+        from dataclasses import replace
+        from mindmap.variants import variant
+
+        @variant("broken_input_size")
+        def broken(cfg):  # not a multiple of the 14-pixel patch: the dataset stage must fail
+            return replace(cfg, features=replace(cfg.features, extractor="dinov2_vits14", input_size=57))
+    '''))
+    result = sweep(tmp_path, "--import", "broken.py", "--variants", "broken_input_size", "mindmap",
+                   "--seeds", "0")
+    assert result.returncode == 1
+    assert "1 run(s) failed" in result.stderr and "input_size=57" in result.stderr
+    status = {r["variant"]: r for r in rows(tmp_path)}
+    assert status["broken_input_size"]["status"] == "failed" and "input_size" in status["broken_input_size"]["error"]
+    assert status["mindmap"]["status"] == "ok"

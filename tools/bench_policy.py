@@ -1,0 +1,94 @@
+"""Benchmark the policy on this machine: training iterations per second (forward + backward +
+AdamW step) and per-keypose sampling latency (batch 1), full 100-step DDPM vs the fast sampler,
+for the cpu and paper presets, with synthetic tokens of each preset's sizes.
+
+    .venv/bin/python tools/bench_policy.py [--presets cpu paper] [--iters 10] [--threads 2]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from torch.utils.data import default_collate
+
+from mindmap.policy.model import describe_parameters
+from mindmap.policy.synthetic import SyntheticDataset
+from mindmap.train import build_policy, make_optimizer
+from mindmap.variants import build_config
+
+# token counts per preset: (rgbd tokens, reconstruction tokens, feature dim C)
+TOKENS = {"smoke": (16, 64, 8), "cpu": (81, 512, 64), "paper": (1024, 2048, 768)}
+TASKS = {"arm": ("cube_stacking", 1, False), "humanoid": ("drill_in_box", 2, True)}
+
+
+def timed(fn, repeats: int) -> float:
+    fn()  # warm-up
+    start = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    return (time.perf_counter() - start) / repeats
+
+
+def bench(preset: str, robot: str, iters: int, sample_repeats: int) -> dict:
+    task, num_eef, has_head = TASKS[robot]
+    cfg = build_config(task, "mindmap", 0, preset)
+    num_rgbd, num_mesh, C = TOKENS[preset]
+    num_mesh = cfg.reconstruction.num_vertices if preset != "paper" else num_mesh
+    from mindmap.registry import TASKS as REGISTRY
+    workspace = REGISTRY.get(task).workspace
+    torch.manual_seed(0)
+    policy = build_policy(cfg, C, num_eef, has_head, workspace)
+    data = SyntheticDataset(cfg.train.batch_size, C, num_eef=num_eef, has_head=has_head, num_rgbd=num_rgbd,
+                            num_mesh=num_mesh, workspace=workspace)
+    batch = default_collate([data[i] for i in range(len(data))])
+    optimizer, _ = make_optimizer(policy, cfg)
+    gen = torch.Generator().manual_seed(0)
+
+    def step():
+        loss = policy.compute_loss(batch, gen)["total"]
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+
+    train_s = timed(step, iters)
+    one = {k: v[:1] for k, v in batch.items()}
+    policy.eval()
+    fast = timed(lambda: policy.sample(one, gen), sample_repeats)
+    full = timed(lambda: policy.sample(one, gen, sampler="ddpm", steps=cfg.diffusion.train_steps), sample_repeats)
+    return dict(preset=preset, robot=robot, params=describe_parameters(policy).split(" (")[0],
+                batch=cfg.train.batch_size, tokens=f"{num_rgbd}+{num_mesh}", it_s=1 / train_s,
+                run_min=cfg.train.iterations * train_s / 60, iterations=cfg.train.iterations,
+                fast=f"{cfg.diffusion.sampler}-{cfg.diffusion.inference_steps}", fast_s=fast,
+                full=f"ddpm-{cfg.diffusion.train_steps}", full_s=full)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", nargs="+", default=["cpu", "paper"])
+    parser.add_argument("--robots", nargs="+", default=["arm", "humanoid"])
+    parser.add_argument("--iters", type=int, default=10, help="timed training steps (paper: a third)")
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    print(f"torch {torch.__version__}, {args.threads} threads")
+    rows = []
+    for preset in args.presets:
+        for robot in args.robots:
+            iters = max(1, args.iters // 3) if preset == "paper" else args.iters
+            r = bench(preset, robot, iters, sample_repeats=1 if preset == "paper" else 3)
+            rows.append(r)
+            print(f"{r['preset']:6s} {r['robot']:8s} {r['params']}, batch {r['batch']}, tokens {r['tokens']}: "
+                  f"train {r['it_s']:.2f} it/s ({r['iterations']} it = {r['run_min']:.1f} min); "
+                  f"sample/keypose {r['full']} {r['full_s'] * 1e3:.0f} ms, {r['fast']} {r['fast_s'] * 1e3:.0f} ms "
+                  f"(x{r['full_s'] / r['fast_s']:.1f} faster)", flush=True)
+    by = {(r["preset"], r["robot"]): r for r in rows}
+    for robot in args.robots:
+        if ("cpu", robot) in by and ("paper", robot) in by:
+            c, p = by[("cpu", robot)], by[("paper", robot)]
+            print(f"ratio cpu/paper {robot}: train it/s x{c['it_s'] / p['it_s']:.1f}, "
+                  f"full sampling x{p['full_s'] / c['full_s']:.1f} faster")
+
+
+if __name__ == "__main__":
+    main()

@@ -25,7 +25,7 @@ class TaskConfig:
     demo_seed_offset: int = 0         # demo episode i uses seed demo_seed_offset + i
     image_size: int = 128             # ego (and external) camera H = W in pixels
     record_every: int = 1             # record one frame every this many control steps (paper: every)
-    max_steps: int = 500              # episode cap in control steps
+    max_steps: int = 500              # expert episode cap in control steps
     keypose_timeout: int = 40         # control steps before a keypose counts as reached anyway
 
 
@@ -91,6 +91,7 @@ class EvalConfig:
     episodes: int = 100
     seed_offset: int = 1_000_000      # eval seeds start here: disjoint from demo seeds by construction
     integrate_every: int = 1          # integrate the ego frame every k control steps (match record_every)
+    max_steps: int = 500              # closed-loop episode cap in control steps
 
 
 @dataclass(frozen=True)

@@ -62,11 +62,18 @@ def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None =
                 continue
             if env is None:
                 env = spec.make_env(cfg.task)  # built lazily: a fully resumed run never starts MuJoCo
-            env.reset(seed)
-            rec = run_expert_episode(env, spec.make_expert(env), cfg.task, record=True)
-            if not rec.success:
-                skipped[str(seed)] = rec.failure_reason or "failed"
+            try:
+                env.reset(seed)
+                rec = run_expert_episode(env, spec.make_expert(env), cfg.task, record=True)
+                reason = None if rec.success else (rec.failure_reason or "failed")
+            except Exception as err:  # a physics blow-up on one seed must not end a long run
+                reason = f"error: {type(err).__name__}: {err}"[:200]
+                env.close()
+                env = None
+            if reason is not None:
+                skipped[str(seed)] = reason
                 _save_skipped(out_dir, skipped)
+                bar.set_postfix(skipped=len(skipped))
                 continue
             write_episode(path, episode_from_record(rec, spec.num_eef, spec.has_head))
             done.append(path)

@@ -130,12 +130,12 @@ def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
     actor.reset(seed)
     steps = decisions = 0
     success = False
-    while steps < cfg.task.max_steps:
+    while steps < cfg.eval.max_steps:
         target = actor.choose_next()
         if target is None:
             break
         decisions += 1
-        budget = min(cfg.task.keypose_timeout, cfg.task.max_steps - steps)
+        budget = min(cfg.task.keypose_timeout, cfg.eval.max_steps - steps)
         steps += execute_keypose(env, target, budget, on_step=actor.on_step)  # on_step gets env.steps
         if env.success():
             success = True
@@ -184,8 +184,8 @@ def write_episodes_csv(results: list[EpisodeResult], path: Path) -> None:
 
 def checkpoint_config(checkpoint: Path, overrides: list[str]) -> ExperimentConfig:
     """The checkpoint's own config with overrides. The map and tokens must be built exactly as for
-    training, so changing features, reconstruction or model fields is an error (sampler, eval and
-    episode-length fields may change)."""
+    training, so changing features, reconstruction or model fields is an error (sampler and eval
+    fields may change)."""
     trained = load_config(checkpoint)
     cfg = apply_overrides(trained, overrides)
     for section in ("features", "reconstruction", "model"):

@@ -68,10 +68,12 @@ def cpu(cfg):  # real results on a 2-core machine within hours
     cfg = _set(cfg, "task", num_demos=20, image_size=128, record_every=2)
     cfg = _set(cfg, "features", input_size=126, dim=64)
     cfg = _set(cfg, "reconstruction", num_vertices=512, sample_stride=2)
+    # ~0.3 s per training step on one core with 81 + 512 tokens (docs/readme/policy.md):
+    # 3000 steps ~ 15-20 min; one thread, because two threads on a shared 2-core box ran 5x slower
     cfg = _set(cfg, "model", embedding_dim=60, num_heads=4, num_history_layers=1,
-               num_cross_layers=2, num_self_layers=2, fps_ratio=0.2)
+               num_cross_layers=2, num_self_layers=2, num_branch_layers=1, fps_ratio=0.2)
     cfg = _set(cfg, "diffusion", sampler="ddim", inference_steps=10)
-    cfg = _set(cfg, "train", iterations=3000, batch_size=16, lr=3e-4, val_every=250)
+    cfg = _set(cfg, "train", iterations=3000, batch_size=16, lr=3e-4, val_every=250, num_threads=1)
     return _set(cfg, "eval", episodes=50, integrate_every=2)  # integrate as often as demos record
 
 
@@ -82,9 +84,9 @@ def smoke(cfg):  # seconds to a few minutes: tests and a first look
                input_size=56, dim=8, batch_size=8)
     cfg = _set(cfg, "reconstruction", num_vertices=64, sample_stride=4)
     cfg = _set(cfg, "model", embedding_dim=24, num_heads=2, num_history_layers=1,
-               num_cross_layers=1, num_self_layers=1)
+               num_cross_layers=1, num_self_layers=1, num_branch_layers=1)
     cfg = _set(cfg, "diffusion", sampler="ddim", train_steps=20, inference_steps=4)
-    cfg = _set(cfg, "train", iterations=4, batch_size=2, val_every=2)
+    cfg = _set(cfg, "train", iterations=4, batch_size=2, val_every=2, num_threads=1)
     return _set(cfg, "eval", episodes=2, integrate_every=2)
 
 

@@ -3,6 +3,7 @@ code path as the real sweep, plus kill-and-resume and a failing run."""
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -12,7 +13,24 @@ from pathlib import Path
 
 import pytest
 
-TINY = ["--preset", "smoke", "--set", "task.max_steps=40", "--set", "eval.episodes=1"]
+from mindmap import pipeline
+from mindmap.variants import build_config
+
+TINY = ["--preset", "smoke", "--set", "eval.max_steps=40", "--set", "eval.episodes=1"]
+
+
+@pytest.fixture(scope="module")
+def shared_demos(tmp_path_factory):
+    """Smoke demos made once; every test's cache starts with a copy (demos are the slow stage)."""
+    cfg = build_config("cube_stacking", preset="smoke")
+    return cfg, pipeline.demos_stage(cfg, tmp_path_factory.mktemp("shared_cache"), progress=False)
+
+
+@pytest.fixture()
+def cache(tmp_path, shared_demos):
+    cfg, demos = shared_demos
+    shutil.copytree(demos, pipeline.stage_dir(cfg, tmp_path / "cache", "demos"))
+    return tmp_path / "cache"
 
 
 def sweep(tmp_path, *args, **kwargs):
@@ -31,7 +49,7 @@ def done_files(tmp_path):
 
 
 @pytest.mark.slow
-def test_smoke_sweep_end_to_end_then_resume(tmp_path):
+def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
     result = sweep(tmp_path, "--variants", "mindmap", "diffuser_actor", "--seeds", "0")
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     table = rows(tmp_path)
@@ -54,7 +72,7 @@ def test_smoke_sweep_end_to_end_then_resume(tmp_path):
 
 
 @pytest.mark.slow
-def test_kill_mid_sweep_then_resume(tmp_path):
+def test_kill_mid_sweep_then_resume(tmp_path, cache):
     cmd = [sys.executable, "-m", "mindmap.sweep", "ablations", "--tasks", "cube_stacking", "--variants",
            "mindmap", "--seeds", "0", "1", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out"),
            *TINY, "--set", "features.extractor=rgb"]
@@ -81,7 +99,7 @@ def test_kill_mid_sweep_then_resume(tmp_path):
 
 
 @pytest.mark.slow
-def test_failing_run_is_recorded_and_others_continue(tmp_path):
+def test_failing_run_is_recorded_and_others_continue(tmp_path, cache):
     (tmp_path / "broken.py").write_text(textwrap.dedent('''
         from dataclasses import replace
         from mindmap.variants import variant

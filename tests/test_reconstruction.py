@@ -167,6 +167,22 @@ def test_low_resolution_features_are_read_by_nearest_neighbour():
     assert np.mean(feats[clear, 0] == expected) > 0.98
 
 
+def test_features_align_with_geometry_on_non_square_float64_frames():
+    width, height = 96, 64
+    k = intrinsics_matrix(width, height, fovy_deg=45.0)
+    recon = FeatureTSDF(_cfg(), feature_dim=3)
+    for a in (-0.5, 0.3):
+        pose = look_at((0.5 * np.cos(a), 0.5 * np.sin(a), 0.45), (0.0, 0.0, 0.0))
+        depth, _, points = render(BOX_ON_PLANE, k, pose, width, height)
+        # Feature = the world point seen at that pixel: a vertex should carry (nearly) itself.
+        recon.integrate(depth.astype(np.float64), np.zeros((height, width, 3), np.uint8),
+                        points.astype(np.float32), k, pose)
+    verts, feats = recon.featurized_vertices()
+    error = np.linalg.norm(feats - verts, axis=1)
+    assert len(verts) > 1000
+    assert np.median(error) < VOXEL and np.percentile(error, 95) < 2.5 * VOXEL
+
+
 def test_mask_and_workspace_limit_what_is_integrated_and_returned():
     mask = np.zeros((SIZE, SIZE), bool)
     mask[:, SIZE // 2:] = True

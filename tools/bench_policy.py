@@ -7,6 +7,7 @@ for the cpu and paper presets, with synthetic tokens of each preset's sizes.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import torch
@@ -22,12 +23,14 @@ TOKENS = {"smoke": (16, 64, 8), "cpu": (81, 512, 64), "paper": (1024, 2048, 768)
 TASKS = {"arm": ("cube_stacking", 1, False), "humanoid": ("drill_in_box", 2, True)}
 
 
-def timed(fn, repeats: int) -> float:
+def timed(fn, repeats: int) -> tuple[float, float]:
+    """(wall seconds, process CPU seconds) per call. On a shared machine the CPU time is what an
+    idle machine's wall time would be (with 1 thread); wall time includes waiting for other jobs."""
     fn()  # warm-up
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     for _ in range(repeats):
         fn()
-    return (time.perf_counter() - start) / repeats
+    return (time.perf_counter() - wall) / repeats, (time.process_time() - cpu) / repeats
 
 
 def bench(preset: str, robot: str, iters: int, sample_repeats: int) -> dict:
@@ -51,43 +54,51 @@ def bench(preset: str, robot: str, iters: int, sample_repeats: int) -> dict:
         loss.backward()
         optimizer.step()
 
-    train_s = timed(step, iters)
+    (train_s, train_cpu) = timed(step, iters)
     one = {k: v[:1] for k, v in batch.items()}
     policy.eval()
-    fast = timed(lambda: policy.sample(one, gen), sample_repeats)
-    full = timed(lambda: policy.sample(one, gen, sampler="ddpm", steps=cfg.diffusion.train_steps), sample_repeats)
+    sampler, steps = cfg.diffusion.sampler, cfg.diffusion.inference_steps
+    if (sampler, steps) == ("ddpm", cfg.diffusion.train_steps):  # the paper samples in full: compare DDIM-10
+        sampler, steps = "ddim", 10
+    fast, fast_cpu = timed(lambda: policy.sample(one, gen, sampler=sampler, steps=steps), sample_repeats)
+    full, full_cpu = timed(lambda: policy.sample(one, gen, sampler="ddpm", steps=cfg.diffusion.train_steps),
+                           sample_repeats)
     return dict(preset=preset, robot=robot, params=describe_parameters(policy).split(" (")[0],
                 batch=cfg.train.batch_size, tokens=f"{num_rgbd}+{num_mesh}", it_s=1 / train_s,
-                run_min=cfg.train.iterations * train_s / 60, iterations=cfg.train.iterations,
-                fast=f"{cfg.diffusion.sampler}-{cfg.diffusion.inference_steps}", fast_s=fast,
-                full=f"ddpm-{cfg.diffusion.train_steps}", full_s=full)
+                it_s_cpu=1 / train_cpu, run_min=cfg.train.iterations * train_s / 60,
+                run_min_cpu=cfg.train.iterations * train_cpu / 60, iterations=cfg.train.iterations,
+                fast=f"{sampler}-{steps}", fast_s=fast, fast_cpu=fast_cpu,
+                full=f"ddpm-{cfg.diffusion.train_steps}", full_s=full, full_cpu=full_cpu)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", nargs="+", default=["cpu", "paper"])
     parser.add_argument("--robots", nargs="+", default=["arm", "humanoid"])
-    parser.add_argument("--iters", type=int, default=10, help="timed training steps (paper: a third)")
+    parser.add_argument("--iters", type=int, default=10, help="timed training steps (paper: a fifth)")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, {args.threads} threads")
+    print(f"torch {torch.__version__}, {args.threads} threads, load average {os.getloadavg()[0]:.1f}")
     rows = []
     for preset in args.presets:
         for robot in args.robots:
-            iters = max(1, args.iters // 3) if preset == "paper" else args.iters
+            iters = max(1, args.iters // 5) if preset == "paper" else args.iters
             r = bench(preset, robot, iters, sample_repeats=1 if preset == "paper" else 3)
             rows.append(r)
             print(f"{r['preset']:6s} {r['robot']:8s} {r['params']}, batch {r['batch']}, tokens {r['tokens']}: "
-                  f"train {r['it_s']:.2f} it/s ({r['iterations']} it = {r['run_min']:.1f} min); "
-                  f"sample/keypose {r['full']} {r['full_s'] * 1e3:.0f} ms, {r['fast']} {r['fast_s'] * 1e3:.0f} ms "
-                  f"(x{r['full_s'] / r['fast_s']:.1f} faster)", flush=True)
+                  f"train {r['it_s']:.3g} it/s wall, {r['it_s_cpu']:.3g} it/s per CPU-second "
+                  f"({r['iterations']} it = {r['run_min']:.1f} min wall, {r['run_min_cpu']:.1f} CPU-min); "
+                  f"sample/keypose {r['full']} {r['full_s'] * 1e3:.0f} ms wall / {r['full_cpu'] * 1e3:.0f} ms CPU, "
+                  f"{r['fast']} {r['fast_s'] * 1e3:.0f} / {r['fast_cpu'] * 1e3:.0f} ms "
+                  f"(x{r['full_cpu'] / r['fast_cpu']:.1f} faster)", flush=True)
     by = {(r["preset"], r["robot"]): r for r in rows}
     for robot in args.robots:
         if ("cpu", robot) in by and ("paper", robot) in by:
             c, p = by[("cpu", robot)], by[("paper", robot)]
-            print(f"ratio cpu/paper {robot}: train it/s x{c['it_s'] / p['it_s']:.1f}, "
-                  f"full sampling x{p['full_s'] / c['full_s']:.1f} faster")
+            print(f"load average {os.getloadavg()[0]:.1f}; ratio cpu/paper {robot} (CPU time): "
+                  f"train it/s x{c['it_s_cpu'] / p['it_s_cpu']:.1f}, "
+                  f"full sampling x{p['full_cpu'] / c['full_cpu']:.1f} faster")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,8 @@ File layout (T recorded frames in time order, K keyposes, E end effectors, H = W
   attrs: task (str), seed (int), success (bool), num_eef (int), has_head (bool), schema_version (1)
   /ego, /external (one group per camera), each with
      rgb          (T,H,W,3) uint8    row 0 = top of the image
-     depth        (T,H,W)   float32  metric z-depth along the optical axis, metres
+     depth        (T,H,W)   float32  metric z-depth along the optical axis, metres (pixels that hit
+                                     nothing hold the far plane, hundreds of metres: clip by range)
      intrinsics   (T,3,3)   float64  pixel = K @ (x/z, y/z, 1) in OpenCV camera axes
      cam_to_world (T,4,4)   float64  camera (OpenCV: x right, y down, z forward) -> world, metres
      robot_mask   (T,H,W)   bool     robot pixels (excluded from reconstruction)

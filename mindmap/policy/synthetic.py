@@ -66,4 +66,6 @@ class SyntheticDataset(torch.utils.data.Dataset):
         return self.length
 
     def __getitem__(self, index):
+        if not 0 <= index < self.length:
+            raise IndexError(index)  # also ends plain iteration over the dataset
         return synthetic_sample(index, self.feature_dim, **self.kwargs)

@@ -6,7 +6,7 @@ int32 in structure-of-arrays layout (3, n). Three levels, all plain numpy (no Py
 - directory: a dense int32 array over the bounding box of the bricks seen so far (brick id or -1);
   it grows when a frame reaches outside it (a brick is 8 cm at 1 cm voxels, so it stays small);
 - slots: (bricks, 512) int32, the feature row of each voxel in a brick or -1;
-- features: (rows, F) compact rows (float16 by default), grown by doubling; only observed voxels
+- features: (rows, F) compact rows (float16 by default), grown by 1.5x; only observed voxels
   get a row, so every row holds a real measurement.
 """
 from __future__ import annotations
@@ -26,6 +26,35 @@ _NEIGHBOURS = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k 
                         if (i, j, k) != (0, 0, 0)], dtype=np.int32).T
 
 
+class _Scratch:
+    """Per-frame work buffers kept between frames: large fresh temporaries cost page faults
+    (the kernel zeroes every new page), which at F=384 was a sizeable share of the fusion time."""
+
+    def __init__(self):
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple, dtype) -> np.ndarray:
+        dtype = np.dtype(dtype)
+        size = int(np.prod(shape)) * dtype.itemsize
+        buf = self._buffers.get(name)
+        if buf is None or buf.nbytes < size:
+            buf = self._buffers[name] = np.empty(max(size, 1 << 16), dtype=np.uint8)
+        return buf[:size].view(dtype).reshape(shape)
+
+
+def _referenced(table: np.ndarray, pixel_rows: np.ndarray, scratch: _Scratch):
+    """Keep only the table rows that pixel_rows use (when that is a clear saving: a large,
+    upsampled feature image of which the voxel centres hit a fraction), remapping pixel_rows."""
+    used = np.zeros(len(table), dtype=bool)
+    used[pixel_rows] = True
+    keep = np.flatnonzero(used)
+    if len(keep) > 0.75 * len(table):
+        return table, pixel_rows
+    remap = np.cumsum(used, dtype=np.int64) - 1
+    out = scratch.get("referenced", (len(keep), table.shape[1]), np.float32)
+    return np.take(table, keep, axis=0, out=out, mode="clip"), remap[pixel_rows]   # clip: no buffered copy
+
+
 class FeatureGrid:
     """Feature voxels of edge `voxel_size` metres with `feature_dim` channels stored as `dtype`."""
 
@@ -42,6 +71,7 @@ class FeatureGrid:
         self._num_bricks = 0
         self._feats = np.zeros((0, self.feature_dim), dtype=self.dtype)
         self._count = 0
+        self._scratch = _Scratch()
 
     # ------------------------------------------------------------------ sizes
 
@@ -51,7 +81,8 @@ class FeatureGrid:
         return self._count
 
     def nbytes(self) -> int:
-        """Bytes of every array the grid holds (allocated capacity, not just used rows)."""
+        """Bytes of the map's arrays (allocated capacity, not just used rows); the per-frame work
+        buffers (about one frame's features) are not counted."""
         return self._dir.nbytes + self._slots.nbytes + self._feats.nbytes
 
     # ------------------------------------------------------------------ addressing
@@ -141,7 +172,7 @@ class FeatureGrid:
     def _add_rows(self, count: int) -> np.ndarray:
         need = self._count + count
         if need > len(self._feats):
-            feats = np.zeros((max(need, 2 * len(self._feats), 1024), self.feature_dim), self.dtype)
+            feats = np.zeros((max(need, len(self._feats) * 3 // 2, 1024), self.feature_dim), self.dtype)
             feats[:self._count] = self._feats[:self._count]
             self._feats = feats
         ids = np.arange(self._count, need, dtype=np.int32)
@@ -152,7 +183,11 @@ class FeatureGrid:
         """Measurements (P, F) float32 -> (float32 table, storage-dtype table, finite-row mask or
         None when all rows are usable). Rows with NaN/inf are unusable; finite values beyond
         float16's range are clipped. The cast uses torch: numpy's float16 cast is ~50x slower."""
-        stored = torch.from_numpy(table).to(_TORCH[self.dtype]).numpy()
+        if self.dtype == np.float32:
+            stored = table
+        else:
+            stored = self._scratch.get("stored", table.shape, self.dtype)
+            torch.from_numpy(stored).copy_(torch.from_numpy(table))    # the cast, into a kept buffer
         if self.dtype == np.float16:
             bad = ((stored.view(np.uint16) & 0x7C00) == 0x7C00).any()   # exponent all ones: inf/NaN
         else:
@@ -172,7 +207,8 @@ class FeatureGrid:
         """f <- alpha * m + (1 - alpha) * f at distinct voxel addresses, the first observation
         copies, with m = table[pixel_rows]: table (P, F) float32, one measurement per feature pixel.
         Entries whose measurement has NaN/inf are skipped."""
-        table, stored, finite = self._prepare(np.ascontiguousarray(table, dtype=np.float32))
+        table, pixel_rows = _referenced(np.ascontiguousarray(table, dtype=np.float32), pixel_rows, self._scratch)
+        table, stored, finite = self._prepare(table)
         if finite is not None:
             usable = finite[pixel_rows]
             address, pixel_rows = address[usable], pixel_rows[usable]
@@ -183,7 +219,9 @@ class FeatureGrid:
             self._slots.ravel()[address[new]] = rows[new]
         if alpha == 1.0:
             # Overwrite: copy whole rows of the already-cast feature image.
-            self._row_view(self._feats)[rows] = np.take(self._row_view(stored), pixel_rows)
+            source = self._row_view(stored)
+            out = self._scratch.get("rows", pixel_rows.shape, source.dtype)
+            self._row_view(self._feats)[rows] = np.take(source, pixel_rows, mode="clip", out=out)
             return
         old = self.features(rows)                    # new rows read as zeros; their weight is 1
         weight = np.where(new, np.float32(1.0), np.float32(alpha))[:, None]

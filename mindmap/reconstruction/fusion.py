@@ -8,7 +8,7 @@ Voxel-centric and vectorised, in two steps per frame:
 1. `band_cells`: every (strided) valid pixel's ray is marched over [-trunc, +trunc] around its
    measured surface point at <= 2-voxel steps; the 4x4x4-voxel cells hit are the candidates
    (deduplicated on a dense scratch grid, no sort). Marching single voxels instead misses ~25 %
-   of band voxels (rays pass between voxel centres); whole cells miss ~0.2 %.
+   of band voxels (rays pass between voxel centres); whole cells miss < 0.5 %.
 2. `band_voxels`: every voxel CENTRE of those cells is projected into the image; it is kept when
    that pixel has a valid depth and the centre lies within the truncation band of it, exactly the
    test the TSDF applies. A voxel behind a nearer (occluding) surface by more than the band fails
@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 
-_STRIDE_PERCENTILE = 90  # pixel stride chosen so 90 % of rays are <= 1 voxel apart
+_STRIDE_PERCENTILE = 75  # pixel stride chosen so 75 % of rays are <= 1 voxel apart
 
 
 def pixel_stride(depth: np.ndarray, valid: np.ndarray, focal: float, voxel_size: float) -> int:
-    """Largest pixel stride keeping neighbouring rays at most one voxel apart at the 90th
-    percentile of valid depth (high-resolution images need not march every pixel)."""
+    """Largest pixel stride keeping neighbouring rays at most one voxel apart at the 75th
+    percentile of valid depth: high-resolution images need not march every pixel (checked
+    against brute force on the benchmark frames: < 0.5 % of band voxels missed)."""
     coarse = depth[::8, ::8][valid[::8, ::8]]
     if coarse.size == 0:
         return 1

@@ -22,8 +22,8 @@ def _register(name, robot, num_eef, has_head, workspace, module):
 # workspace boxes: (xmin, ymin, zmin, xmax, ymax, zmax), world metres
 _register("cube_stacking", "Panda", 1, False, (-0.45, -0.45, 0.78, 0.45, 0.45, 1.30), "mindmap.sim.arm.cube_stacking")
 _register("mug_in_drawer", "Panda", 1, False, (-0.45, -0.45, 0.78, 0.45, 0.45, 1.30), "mindmap.sim.arm.mug_in_drawer")
-_register("drill_in_box", "GR1FixedLowerBody", 2, True, (-1.0, -1.0, 0.5, 1.0, 1.0, 1.6), "mindmap.sim.humanoid.drill_in_box")
-_register("stick_in_bin", "GR1FixedLowerBody", 2, True, (-1.0, -1.0, 0.5, 1.0, 1.0, 1.6), "mindmap.sim.humanoid.stick_in_bin")
+_register("drill_in_box", "GR1FixedLowerBody", 2, True, (-0.35, -0.75, 0.85, 0.70, 0.75, 1.55), "mindmap.sim.humanoid.drill_in_box")
+_register("stick_in_bin", "GR1FixedLowerBody", 2, True, (-0.35, -0.75, 0.85, 0.70, 0.75, 1.55), "mindmap.sim.humanoid.stick_in_bin")
 
 
 def get_task(name: str) -> TaskSpec:

@@ -68,6 +68,38 @@ def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=(
     return summary
 
 
+def expert_success(task: str, episodes: int = 100, seed_offset: int = 0,
+                   out_dir: str | Path = "results/memory_check", progress: bool = True) -> dict:
+    """Expert success rate over seeded episodes without rendering; writes <task>_expert_success.json."""
+    from collections import Counter
+
+    from tqdm import tqdm
+
+    from mindmap.config import TaskConfig
+    from mindmap.sim import get_task
+    from mindmap.sim.executor import run_expert_episode
+
+    spec = get_task(task)
+    cfg = TaskConfig(name=task)
+    env = spec.make_env(cfg)
+    reasons, steps = Counter(), []
+    try:
+        for i in tqdm(range(episodes), desc=f"expert {task}", disable=not progress):
+            env.reset(seed_offset + i)
+            rec = run_expert_episode(env, spec.make_expert(env), cfg, record=False)
+            reasons[rec.failure_reason or "success"] += 1
+            steps.append(rec.steps)
+    finally:
+        env.close()
+    summary = {"task": task, "episodes": episodes, "seed_offset": seed_offset,
+               "success": reasons["success"] / max(1, episodes), "outcomes": dict(reasons),
+               "mean_steps": sum(steps) / max(1, len(steps)), "max_steps": max(steps, default=0)}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{task}_expert_success.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mindmap.sim.check_memory", description=__doc__.splitlines()[0])
     parser.add_argument("--task", required=True)
@@ -77,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--min-pixels", type=int, default=4)
     parser.add_argument("--image-size", type=int, default=128)
     parser.add_argument("--out", default="results/memory_check")
+    parser.add_argument("--success-only", action="store_true", help="only the expert success rate (no rendering)")
     args = parser.parse_args(argv)
     from mindmap.registry import RegistryError
     from mindmap.sim import get_task
@@ -85,6 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     except RegistryError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    if args.success_only:
+        s = expert_success(args.task, args.episodes, args.seed_offset, args.out)
+        print(f"{args.task}: expert success {100 * s['success']:.1f} % over {args.episodes} seeds; {s['outcomes']}")
+        return 0
     s = check_memory(args.task, args.episodes, args.seed_offset, tuple(args.decisive.split(",")),
                      args.min_pixels, args.image_size, args.out)
     print(f"{args.task}: (a) cue visible before the decision in {100 * s['cue_visible_before_decision']:.1f} % "

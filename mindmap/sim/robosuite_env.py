@@ -2,7 +2,8 @@
 
 Frames and units follow mindmap.sim.api: world metres (z up), quaternions w-x-y-z, cameras in OpenCV
 axes (x right, y down, z forward) with `cam_to_world` mapping camera to world coordinates, images with
-row 0 at the top (robosuite's upside-down OpenGL buffers are flipped here), depth = metric z-depth.
+row 0 at the top (robosuite's upside-down OpenGL buffers are flipped here), depth = metric z-depth
+(pixels that hit nothing, e.g. the sky, hold the far plane: zfar * extent, hundreds of metres).
 
 How to build a task on it (the humanoid engineer: subclass `RobosuiteTaskEnv`)
 ------------------------------------------------------------------------------
@@ -21,9 +22,17 @@ Methods to override (all receive/return world-frame quantities):
   robot_state(), action_for(target)   state <-> robosuite action (the arm version is in mindmap.sim.arm.panda)
   success(), failure_reason()
   needs_hard_reset(seed)       True only when the MJCF itself must change (default False: resets are soft)
+  on_reset()                    per-episode bookkeeping (e.g. commanded gripper state) after each reset
+  grippers_settled()           extra condition for reached() (the Panda waits for its fingers)
+Optional class attributes: sim_timestep (physics dt, the Panda uses 0.005 s), settle_steps,
+cheap_robot_render (draw the robot's collision geoms: its visual meshes cost 4x the render time).
+Expose the env class as ENV_CLASS in the task module and keep the constructor signature
+(spec, task_cfg, render=True): the numba warm-up subprocess builds ENV_CLASS(spec, cfg, render=False).
 Everything else (reset(seed), render_ego/render_external -> api.CameraFrame with masks, step_toward,
 reached, close) is generic. Rendering happens only when render_* is called: robosuite's camera
-observations are disabled, so env.step is physics only.
+observations are disabled, so env.step is physics only. Experts should label each keypose with
+`expert.phase` (str, set by next_keypose()); the decisive phase for the memory check is "transport"
+(mindmap.sim.check_memory); mindmap.sim.executor runs episodes and records frames.
 
 Numba guard (PLATFORM.md): robosuite's numba helpers must not be COMPILED after a GL context exists,
 otherwise depth/RGB come back corrupt on a cold numba cache. The base class builds the simulator without
@@ -79,11 +88,16 @@ def angle_between_deg(q1: np.ndarray, q2: np.ndarray) -> float:
 # ---------------------------------------------------------------- rendering
 
 def apply_render_flags(sim) -> None:
-    """Shadows and reflections off (2x cheaper on llvmpipe); call after every (re)created context."""
+    """Shadows and reflections off (2x cheaper on llvmpipe), collision geoms (group 0) hidden, visual
+    geoms (groups 1, 2) shown; call after every (re)created context."""
     import mujoco
-    scn = sim._render_context_offscreen.scn
+    ctx = sim._render_context_offscreen
+    ctx.vopt.geomgroup[0], ctx.vopt.geomgroup[1], ctx.vopt.geomgroup[2] = 0, 1, 1
+    ctx.vopt.geomgroup[3] = 0
+    scn = ctx.scn
     scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
     scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+    scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0  # a large textured box; the sky renders black instead
 
 
 def ensure_render_context(sim) -> None:
@@ -91,6 +105,8 @@ def ensure_render_context(sim) -> None:
     global _GL_CREATED
     if sim._render_context_offscreen is None:
         from robosuite.utils.binding_utils import MjRenderContextOffscreen
+        # no multisampling: 4x fewer fragments on llvmpipe, and edge pixels keep one exact depth/segment id
+        sim.model._model.vis.quality.offsamples = 0
         MjRenderContextOffscreen(sim, device_id=-1)  # registers itself with sim
         _GL_CREATED = True
     apply_render_flags(sim)
@@ -120,6 +136,18 @@ def render_camera(sim, camera: str, size: int, robot_geoms: np.ndarray, cue_geom
         robot_mask=np.ascontiguousarray(robot_mask, dtype=bool),
         cue_mask=np.ascontiguousarray(cue_mask, dtype=bool),
     )
+
+
+def cheap_robot_rendering(model, robot_geoms: np.ndarray, rgba=(0.8, 0.8, 0.82, 1.0)) -> None:
+    """Draw the robot with its collision geoms instead of its visual meshes (~180k triangles for the
+    Panda: 4x the render cost on llvmpipe). Only geom_group/geom_rgba change: physics is untouched."""
+    import mujoco
+    for g in np.flatnonzero(robot_geoms):
+        if model.geom_group[g] == 1 and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            model.geom_group[g] = 3          # hidden: robosuite renders groups 1 (visual) and 2 only
+        elif model.geom_group[g] == 0:
+            model.geom_group[g] = 2          # collision geom made visible
+            model.geom_rgba[g] = rgba
 
 
 def geoms_of_bodies(model, body_ids: set[int]) -> np.ndarray:
@@ -202,6 +230,7 @@ class RobosuiteTaskEnv:
     control_freq: int = 20          # Hz
     sim_timestep: float = 0.002     # physics step, seconds (robosuite's macro, applied while building)
     settle_steps: int = 5           # physics-only control steps after placing objects
+    cheap_robot_render: bool = True  # draw the robot's collision geoms, not its heavy visual meshes
 
     def __init__(self, spec: TaskSpec, task_cfg, render: bool = True):
         self.spec = spec
@@ -220,6 +249,7 @@ class RobosuiteTaskEnv:
         self.sim = self.rs.sim
         self._warm_numba(in_process=not render or not _GL_CREATED)
         self._robot_geoms = self._compute_robot_geoms()
+        self._style_robot()
         self._cue_geoms = np.zeros(self.sim.model.ngeom, dtype=bool)
         if render:
             self.rs.has_offscreen_renderer = True  # robosuite may now (re)create contexts on hard resets
@@ -277,6 +307,7 @@ class RobosuiteTaskEnv:
         if self.rs.hard_reset:
             ensure_render_context(self.sim)  # a new sim: new context, flags re-applied
             self._robot_geoms = self._compute_robot_geoms()
+            self._style_robot()
         self.steps = 0
         self.on_reset()
         self._settle()
@@ -351,6 +382,10 @@ class RobosuiteTaskEnv:
         for name in list(self.rs._observables):  # proprio sensors cost ms per step; state is read directly
             self.rs.modify_observable(name, "enabled", False)
             self.rs.modify_observable(name, "active", False)
+
+    def _style_robot(self) -> None:
+        if self.cheap_robot_render:
+            cheap_robot_rendering(self.sim.model._model, self._robot_geoms)
 
     def _compute_robot_geoms(self) -> np.ndarray:
         model = self.sim.model

@@ -90,7 +90,8 @@ class PickPlaceExpert:
         rot = mat_from_quat_wxyz(self.env.robot_state().quat[0])
         self._grasp_offset = rot.T @ (step.obj_pos() - self.env.eef_pos())  # object in the grip-site frame
         eef = self.env.eef_pos()
-        yield "lift", self.kp([eef[0], eef[1], CARRY_Z], stow_quat(eef), 1.0)  # lift and stow in one move
+        yield "lift", self.kp([eef[0], eef[1], CARRY_Z], down, 1.0)
+        yield "lift", self.kp([eef[0], eef[1], CARRY_Z], stow_quat(eef), 1.0)  # stow from an upright arm
 
     def carry_and_place(self, place_pos: Callable[[], np.ndarray], place_yaw: Callable[[], float],
                         symmetric: float = np.pi, yaw_offset: float = 0.0, obj_pos: Callable | None = None):

@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from mindmap.sim.humanoid.gr1 import Gr1TaskEnv, HumanoidExpert, fixed_box, open_box
+from mindmap.sim.humanoid.gr1 import GRASP_YAW, Gr1TaskEnv, HumanoidExpert, fixed_box, open_box
 
 TABLE_TOP = 1.04                       # metres
 TABLE_CENTRE, TABLE_HALF = (0.44, 0.0), (0.14, 0.22)
-BATTERY_HALF = (0.04, 0.03, 0.02)      # drill foot (box half extents)
+BATTERY_HALF = (0.05, 0.035, 0.03)     # drill foot (box half extents)
 HANDLE_R, HANDLE_HALF = 0.017, 0.095   # tall handle: the open hand's thumb must pass under the body
-BODY_R, BODY_HALF, BODY_DX = 0.026, 0.07, 0.03   # body cylinder along the drill's x, offset forward
+BODY_R, BODY_HALF, BODY_DX = 0.022, 0.06, 0.025  # body cylinder along the drill's x, offset forward
 CHUCK_R, CHUCK_HALF = 0.010, 0.015
-GRASP_Z = 0.09                         # grasp point on the handle axis above the drill's bottom
+GRASP_Z = 0.10                         # grasp point on the handle axis above the drill's bottom
 DRILL_X, DRILL_Y = (0.34, 0.37), (-0.03, 0.03)
 BOX_INNER, BOX_H, BOX_WALL = 0.11, 0.10, 0.01
 BOX_TOP = 1.00                         # rim height
@@ -51,7 +51,7 @@ def _drill(name: str):
         geom_locations=locs, geom_quats=[[1, 0, 0, 0], [1, 0, 0, 0], along_x, along_x],
         geom_names=["battery", "handle", "body", "chuck"],
         geom_rgbas=[[0.15, 0.15, 0.15, 1], [0.9, 0.45, 0.05, 1], [0.9, 0.45, 0.05, 1], [0.3, 0.3, 0.3, 1]],
-        geom_frictions=[[1.5, 5e-3, 1e-4]] * 4, locations_relative_to_center=True, density=250.0), cx, half[2]
+        geom_frictions=[[1.5, 5e-3, 1e-4]] * 4, locations_relative_to_center=True, density=150.0), cx, half[2]
 
 
 class DrillInBoxEnv(Gr1TaskEnv):
@@ -133,10 +133,15 @@ class DrillInBoxExpert(HumanoidExpert):
         yield from self.scan([SCAN_YAW, -SCAN_YAW])
         axis = env.handle_axis_bottom() + [0.0, 0.0, GRASP_Z]
         yield from self.pick(env.side, axis)
-        target = env.box_centres[env.open_index].copy()
+        centre = env.box_centres[env.open_index]
+        hand_yaw = float(np.arctan2(centre[1], centre[0]))
+        # the drill turns with the hand: put its footprint centre (not the handle) over the box centre
+        w, x, y, z = env.body_quat(env.drill.root_body)
+        drill_yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) + hand_yaw - GRASP_YAW[env.side]
+        target = centre - env._drill_cx * np.array([np.cos(drill_yaw), np.sin(drill_yaw), 0.0])
         target[2] = BOX_TOP
         yield from self.carry_to(env.side, target, carry_z=TABLE_TOP + GRASP_Z + 0.15,
-                                 drop_dz=GRASP_Z - 0.02)  # drill bottom 2 cm below the rim
+                                 drop_dz=GRASP_Z - 0.02, hand_yaw=hand_yaw)  # drill bottom 2 cm below the rim
 
 
 ENV_CLASS = DrillInBoxEnv

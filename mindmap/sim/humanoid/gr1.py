@@ -35,7 +35,7 @@ ARMS = ("right", "left")
 HEAD_YAW_LIMIT = np.radians(88.0)       # joint range is +-90 deg; stay clear of the stop
 ARM_KP = float(os.environ.get("MINDMAP_GR1_KP", 1000.0))  # OSC stiffness; robosuite's 150 leaves cm-level sag near the midline
 MAX_STEP_POS = 0.04                     # setpoint advance per control step, metres (0.8 m/s at 20 Hz)
-MAX_STEP_ROT = 0.20                     # setpoint advance per control step, radians
+MAX_STEP_ROT = 0.12                     # setpoint advance per control step, radians
 EXTERNAL_CAMERA = "external_view"
 # external camera: above and in front of the robot, looking back down at it (sees table and all boxes)
 EXTERNAL_CAMERA_POS = (1.35, 0.0, 2.25)
@@ -306,13 +306,15 @@ class HumanoidExpert:
         yield self.kp("grasp", arm, wrist, q, 1.0)
         yield self.kp("lift", arm, wrist + [0.0, 0.0, LIFT_DZ], q, 1.0)
 
-    def carry_to(self, arm: str, target_axis_point: np.ndarray, carry_z: float, drop_dz: float):
+    def carry_to(self, arm: str, target_axis_point: np.ndarray, carry_z: float, drop_dz: float,
+                 hand_yaw: float | None = None):
         """Carry the grasped object so its axis point ends above target_axis_point, then release.
 
         The hand turns its fingers toward the target's azimuth through a waypoint at carry height (a
         straight move from the table to the side would sweep the object through the pedestal/box walls).
+        hand_yaw: the fingers' final azimuth (radians); default: the target's azimuth seen from the robot.
         """
-        az = float(np.arctan2(target_axis_point[1], target_axis_point[0]))
+        az = float(np.arctan2(target_axis_point[1], target_axis_point[0])) if hand_yaw is None else hand_yaw
         mid_yaw = 0.5 * (GRASP_YAW[arm] + az)
         e = ARMS.index(arm)
         here = self.pos[e] + grasp_offset_world(arm, GRASP_YAW[arm])   # object axis point now

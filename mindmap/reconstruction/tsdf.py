@@ -165,13 +165,13 @@ class FeatureTSDF:
         seen = rows >= 0        # drop vertices with no observed feature within one voxel
         return verts[seen], self._grid.features(rows[seen]), colors[seen]
 
-    def featurized_vertices(self):
+    def featurized_vertices(self, with_rgb: bool = False):
         """Marching-cubes mesh vertices (N,3) float32 world metres and their features (N,F)
         float32: each vertex takes its nearest observed feature voxel's feature (own voxel, else
         the 26 neighbours); vertices without one, or outside the workspace when cropping, are
-        dropped."""
-        verts, feats, _ = self._featurized()
-        return verts, feats
+        dropped. with_rgb=True also returns the fused colours (N,3) in [0,1] (for pictures)."""
+        verts, feats, colors = self._featurized()
+        return (verts, feats, colors) if with_rgb else (verts, feats)
 
     def save_ply(self, path, color: str = "pca") -> None:
         """Write the featurized vertices as a PLY point cloud coloured by `color`: "rgb" (fused

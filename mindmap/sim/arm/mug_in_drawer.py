@@ -13,12 +13,12 @@ from mindmap.sim.arm.expert import PickPlaceExpert, PickPlaceStep
 from mindmap.sim.arm.objects import MUG_HALF_HEIGHT, mug, mug_body_offset, open_bin
 from mindmap.sim.arm.panda import TABLE_TOP, PandaTaskEnv, enable_torsional_friction
 
-BIN_INNER = (0.08, 0.10)        # inner half extents (x, y), metres
+BIN_INNER = (0.09, 0.13)        # inner half extents (x, y), metres
 BIN_WALL = 0.08                 # wall height, metres
 BIN_X, BIN_Y = -0.12, 0.23      # bin centres at (BIN_X, +-BIN_Y) (+- jitter), world metres
 BIN_JITTER = 0.02
 MUG_REGION = ((0.04, 0.12), (-0.08, 0.08))   # x, y spawn ranges of the mug to move
-SLOT_DY = 0.045                 # the free slot: inner half of the target bin (toward y = 0); decor mugs outer half
+SLOT_DY = 0.06                  # the free slot: inner half of the target bin (toward y = 0); decor mugs outer half
 
 
 def _yaw_quat(yaw: float) -> list[float]:
@@ -52,8 +52,8 @@ class MugInDrawerEnv(PandaTaskEnv):
         self.target = int(rng.integers(2))
         self.sim.forward()  # body_xpos of the moved bins
         c, s = self.bin_centre(self.target), self.side(self.target)
-        for k, dx in enumerate((-0.04, 0.04)):  # decor mugs side by side in the outer half, handles outward
-            self.set_free_pose(self.decor[k], [c[0] + dx, c[1] + s * 0.05, c[2] + MUG_HALF_HEIGHT + 0.002],
+        for k, dx in enumerate((-0.045, 0.045)):  # decor mugs side by side in the outer half, handles outward
+            self.set_free_pose(self.decor[k], [c[0] + dx, c[1] + s * 0.065, c[2] + MUG_HALF_HEIGHT + 0.002],
                                _yaw_quat(s * np.pi / 2 + rng.uniform(-0.2, 0.2)))
         p = [rng.uniform(*MUG_REGION[0]), rng.uniform(*MUG_REGION[1]), TABLE_TOP + MUG_HALF_HEIGHT + 0.001]
         self.set_free_pose(self.mug, p, _yaw_quat(rng.uniform(-np.pi, np.pi)))
@@ -106,9 +106,9 @@ class MugInDrawerExpert(PickPlaceExpert):
         yield from self.pick(PickPlaceStep(obj_pos=env.mug_axis_pos, obj_yaw=env.mug_yaw, grasp_dz=0.01,
                                            symmetric=np.pi))
         slot = lambda: env.bin_centre(env.target) + np.array([0.0, -env.side(env.target) * SLOT_DY,
-                                                               MUG_HALF_HEIGHT + 0.012])
-        # handle along world y (toward the wall), fingers along x: they open freely in the slot
-        yield from self.carry_and_place(slot, place_yaw=lambda: np.pi / 2, symmetric=np.pi,
+                                                               MUG_HALF_HEIGHT + 0.006])
+        # handle along world x (3.8 cm clear of the walls), fingers along y: they open freely in the slot
+        yield from self.carry_and_place(slot, place_yaw=lambda: 0.0, symmetric=np.pi,
                                         obj_pos=env.mug_axis_pos)
 
 

@@ -20,20 +20,18 @@ are side grasps of a vertical cylinder in the handshake orientation; the idle ha
 """
 from __future__ import annotations
 
-import os
 from typing import Iterator
 
 import numpy as np
 
 from mindmap.sim.api import Keypose
-from mindmap.sim.robosuite_env import (RobosuiteTaskEnv, mat_from_quat_wxyz, quat_wxyz_from_mat,
-                                       rotvec_from_quat_wxyz)
+from mindmap.sim.robosuite_env import RobosuiteTaskEnv, quat_wxyz_from_mat, rotvec_from_quat_wxyz
 
 BASE_POS = (0.0, 0.0, 0.95)            # robot base (pelvis) world position, metres
 EEF_SITES = ("gripper0_right_grip_site", "gripper0_left_grip_site")
 ARMS = ("right", "left")
 HEAD_YAW_LIMIT = np.radians(88.0)       # joint range is +-90 deg; stay clear of the stop
-ARM_KP = float(os.environ.get("MINDMAP_GR1_KP", 1000.0))  # OSC stiffness; robosuite's 150 leaves cm-level sag near the midline
+ARM_KP = 1000.0                          # OSC stiffness; robosuite's 150 leaves cm-level sag near the midline
 MAX_STEP_POS = 0.04                     # setpoint advance per control step, metres (0.8 m/s at 20 Hz)
 MAX_STEP_ROT = 0.12                     # setpoint advance per control step, radians
 EXTERNAL_CAMERA = "external_view"
@@ -223,15 +221,11 @@ def open_box(name: str, inner_half: float, height: float, wall: float, rgba, joi
                            locations_relative_to_center=True, joints=joints, density=500.0)
 
 
-def quat_mat(q) -> np.ndarray:
-    return mat_from_quat_wxyz(q)
-
-
 # ---------------------------------------------------------------- expert building blocks
 
 # Object axis relative to the grip site at grasp, in the grip frame (metres): along the fingers
-# (-y) and in front of the palm (+z). Calibrated for a ~17 mm radius cylinder.
-GRASP_IN_HAND = np.array([float(v) for v in os.environ.get("MINDMAP_GRASP", "0 -0.08 0.065").split()])
+# (-y) and in front of the palm (+z). Calibrated (lift trials) for a 17 mm radius cylinder.
+GRASP_IN_HAND = np.array([0.0, -0.08, 0.065])
 PREGRASP_BACKOFF = 0.09          # pre-grasp: this far further from the object along -palm normal, metres
 LIFT_DZ = 0.12                   # lift height above the grasp, metres
 GRASP_YAW = {"right": np.radians(25.0), "left": np.radians(-25.0)}   # fingers point forward-inward
@@ -253,8 +247,7 @@ class HumanoidExpert:
         self.env = env
         self.phase: str | None = None
         self._plan: Iterator[tuple[str, Keypose]] | None = None
-        s = env.robot_state()
-        self.rest = (s.pos.copy(), s.quat.copy())   # start poses: the idle hand goes back to / stays at these
+        s = env.robot_state()   # the idle hand keeps its start pose throughout
         self.pos = s.pos.copy()
         self.quat = s.quat.copy()
         self.closed = np.zeros(2)

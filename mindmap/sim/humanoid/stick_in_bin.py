@@ -26,7 +26,6 @@ PEDESTAL_HALF = 0.13
 BIN_AZ_DEG = (60.0, 100.0)             # |azimuth| range of the bin centre, degrees
 BIN_R = (0.52, 0.58)                   # radius range of the bin centre, metres
 SCAN_YAW = np.radians(80.0)
-FAR = (5.0, 5.0, -1.0)                 # parking spot for unused static bodies
 
 
 class StickInBinEnv(Gr1TaskEnv):
@@ -81,7 +80,7 @@ class StickInBinEnv(Gr1TaskEnv):
             return None
         z = self.stick_pos()[2]
         if self.held():
-            return "still_held" if self.steps > 0 else "timeout"
+            return "still_held"
         if abs(z - (TABLE_TOP + DISC_HALF + STICK_HALF)) < 0.02 and self._on_table():
             return "not_picked"
         return "dropped_object"

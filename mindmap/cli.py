@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from typing import Callable
 
@@ -25,10 +26,13 @@ def load_imports(args: argparse.Namespace) -> None:
         import_user_module(spec)
 
 
-def run_main(main: Callable[[list[str] | None], int], argv: list[str] | None = None) -> int:
-    """Call `main`; a usage error prints one line and returns 2 instead of a traceback."""
-    try:
-        return main(argv) or 0
-    except USAGE_ERRORS as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+def entry_point(main: Callable[..., int]) -> Callable[..., int]:
+    """Decorate a CLI's main(argv): a usage error prints one line and returns 2, not a traceback."""
+    @functools.wraps(main)
+    def wrapped(argv: list[str] | None = None) -> int:
+        try:
+            return main(argv) or 0
+        except USAGE_ERRORS as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+    return wrapped

@@ -13,9 +13,10 @@ import json
 import sys
 from pathlib import Path
 
-from mindmap.cli import add_config_arguments, load_imports, run_main
+from mindmap.cli import add_config_arguments, entry_point, load_imports
 
 
+@entry_point
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mindmap.dataset", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -40,4 +41,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main))
+    sys.exit(main())

@@ -14,8 +14,8 @@ import sys
 import time
 from pathlib import Path
 
-from mindmap.config import ConfigError, ExperimentConfig
-from mindmap.registry import RegistryError
+from mindmap.cli import add_config_arguments, entry_point, load_imports
+from mindmap.config import ExperimentConfig
 
 MAX_ATTEMPT_FACTOR = 3   # give up after 3 * num + 10 seeds: an expert that fails that often is broken
 
@@ -88,24 +88,22 @@ def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None =
     return done
 
 
+@entry_point
 def main(argv: list[str] | None = None) -> int:
+    from mindmap.variants import build_config
+
     parser = argparse.ArgumentParser(prog="python -m mindmap.demos", description=__doc__.splitlines()[0])
     parser.add_argument("--task", required=True)
     parser.add_argument("--num", type=int, default=None, help="successful demos (default task.num_demos)")
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--seed-offset", type=int, default=None, help="first seed (task.demo_seed_offset)")
-    parser.add_argument("--preset", default="cpu")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    add_config_arguments(parser)
     args = parser.parse_args(argv)
-    from mindmap.variants import build_config
+    load_imports(args)
     overrides = list(args.overrides)
     if args.seed_offset is not None:
         overrides.append(f"task.demo_seed_offset={args.seed_offset}")
-    try:
-        cfg = build_config(task=args.task, preset=args.preset, overrides=overrides)
-    except (ConfigError, RegistryError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    cfg = build_config(task=args.task, preset=args.preset, overrides=overrides)
     start = time.time()
     paths = generate_demos(cfg, args.out, num=args.num)
     minutes = (time.time() - start) / 60

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from mindmap.cli import add_config_arguments, load_imports, run_main
+from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, apply_overrides, load_config
 from mindmap.sim import get_task
 from mindmap.sim.api import Keypose
@@ -195,6 +195,7 @@ def checkpoint_config(checkpoint: Path, overrides: list[str]) -> ExperimentConfi
     return cfg
 
 
+@entry_point
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mindmap.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -227,4 +228,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main))
+    sys.exit(main())

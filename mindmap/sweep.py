@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from mindmap.cli import add_config_arguments, load_imports, run_main
+from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, stage_hash, to_json
 from mindmap.variants import build_config
 
@@ -76,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@entry_point
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     load_imports(args)
@@ -129,4 +130,4 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main))
+    sys.exit(main())

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch.utils.data import default_collate
 
+from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, from_dict, load_config, save_config, to_dict
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
 
@@ -206,31 +207,23 @@ def load_policy(checkpoint_dir, which: str = "best") -> tuple[Policy, Experiment
     return policy.eval(), cfg
 
 
+@entry_point
 def main(argv=None) -> int:
-    """CLI: python -m mindmap.train --task T --variant V --seed S [--preset P] [--set k=v] [--out DIR]."""
-    from mindmap.registry import RegistryError, import_user_module
+    """CLI: python -m mindmap.train --task T --variant V --seed S [--preset P] [--set k=v] [--cache DIR]."""
     from mindmap.variants import build_config
 
     parser = argparse.ArgumentParser(prog="python -m mindmap.train", description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="cube_stacking")
     parser.add_argument("--variant", default="mindmap")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--preset", default="cpu")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="config override, e.g. train.iterations=500 (repeatable)")
-    parser.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",
-                        help="module or .py file registering extra variants/tasks (repeatable)")
-    parser.add_argument("--out", default="work", help="output root (stage caches live below it)")
+    parser.add_argument("--cache", type=Path, default=Path("runs"),
+                        help="stage cache root: demos and dataset are made or reused below it (default runs/)")
+    add_config_arguments(parser)
     args = parser.parse_args(argv)
-    try:
-        for module in args.imports:
-            import_user_module(module)
-        cfg = build_config(args.task, args.variant, args.seed, args.preset, args.overrides)
-        from mindmap.pipeline import train_stage
-        train_stage(cfg, Path(args.out))
-    except (ConfigError, RegistryError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    load_imports(args)
+    cfg = build_config(args.task, args.variant, args.seed, args.preset, args.overrides)
+    from mindmap.pipeline import train_stage
+    print(f"checkpoint: {train_stage(cfg, args.cache)}")
     return 0
 
 

@@ -127,8 +127,6 @@ def test_checkpoints_and_load_policy(tmp_path, capsys):
 @pytest.mark.parametrize("argv", [["--task", "no_such_task"], ["--variant", "nope"],
                                   ["--set", "model.bogus=1"], ["--set", "train.iterations=abc"]])
 def test_cli_config_errors_exit_2(argv, capsys):
-    with pytest.raises(SystemExit) as err:
-        main(argv + ["--preset", "smoke"])
-    assert err.value.code == 2
+    assert main(argv + ["--preset", "smoke"]) == 2
     message = capsys.readouterr().err.strip()
     assert message.startswith("error:") and "\n" not in message

@@ -136,7 +136,12 @@ def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
             break
         decisions += 1
         budget = min(cfg.task.keypose_timeout, cfg.eval.max_steps - steps)
-        steps += execute_keypose(env, target, budget, on_step=actor.on_step)  # on_step gets env.steps
+        used = execute_keypose(env, target, budget, on_step=actor.on_step)  # on_step gets env.steps
+        if used == 0:  # an already-reached target still costs a step: a repeated pose cannot loop forever
+            env.step_toward(target)
+            actor.on_step(env.steps)
+            used = 1
+        steps += used
         if env.success():
             success = True
             break

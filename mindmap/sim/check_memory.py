@@ -39,7 +39,13 @@ def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=(
         for i in tqdm(range(episodes), desc=f"memory {task}", disable=not progress):
             seed = seed_offset + i
             env.reset(seed)
-            rec = run_expert_episode(env, spec.make_expert(env), cfg, record=True, record_external=False)
+            decided = [False]
+
+            def needed(phase) -> bool:  # render only the frames the two figures use: before and during decisions
+                decided[0] = decided[0] or phase in decisive
+                return phase in decisive or not decided[0]
+            rec = run_expert_episode(env, spec.make_expert(env), cfg, record=True, record_external=False,
+                                     record_filter=needed)
             visible = [int(f.cue_mask.sum()) >= min_pixels for f in rec.ego]
             is_decisive = [p in decisive for p in rec.frame_phases]
             first = next((k for k, d in enumerate(is_decisive) if d), len(visible))

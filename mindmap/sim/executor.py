@@ -53,12 +53,14 @@ class EpisodeRecord:
 
 def run_episode(env, choose_next: Callable[[], Keypose | None], task_cfg, record: bool = True,
                 record_external: bool = True, phase: Callable[[], str | None] | None = None,
-                seed: int | None = None) -> EpisodeRecord:
+                seed: int | None = None, record_filter: Callable[[str | None], bool] | None = None) -> EpisodeRecord:
     """Run one episode on an env already reset (or pass `seed` to reset here).
 
     choose_next() is called each time the previous keypose is reached (or timed out); None ends the
     episode. With record=True a frame is rendered at step 0, every task_cfg.record_every control steps
     and whenever a keypose ends; phase() (optional) labels the keypose being executed.
+    record_filter(phase) -> bool (optional) limits recording to the keyposes whose phase it accepts
+    (diagnostics that need only some frames, e.g. the memory check); frame 0 is always recorded.
     """
     if seed is not None:
         env.reset(seed)
@@ -77,8 +79,11 @@ def run_episode(env, choose_next: Callable[[], Keypose | None], task_cfg, record
             if record_external:
                 rec.external.append(env.render_external())
 
+    def wanted() -> bool:
+        return record_filter is None or record_filter(current_phase[0])
+
     def on_step(step: int) -> None:
-        if step % task_cfg.record_every == 0:
+        if step % task_cfg.record_every == 0 and wanted():
             grab()
 
     grab()
@@ -93,7 +98,8 @@ def run_episode(env, choose_next: Callable[[], Keypose | None], task_cfg, record
         current_phase[0] = phase()
         budget = min(task_cfg.keypose_timeout, task_cfg.max_steps - env.steps)
         used = execute_keypose(env, target, budget, on_step)
-        grab()  # the frame right when the keypose is reached (or timed out)
+        if wanted() or record_filter is None:
+            grab()  # the frame right when the keypose is reached (or timed out)
         rec.keyposes.append(target)
         rec.keypose_phases.append(current_phase[0])
         rec.reached_frame.append(len(rec.frame_steps) - 1)
@@ -105,7 +111,7 @@ def run_episode(env, choose_next: Callable[[], Keypose | None], task_cfg, record
 
 
 def run_expert_episode(env, expert, task_cfg, record: bool = True, record_external: bool = True,
-                       seed: int | None = None) -> EpisodeRecord:
+                       seed: int | None = None, record_filter=None) -> EpisodeRecord:
     """run_episode with a scripted expert choosing keyposes (expert.phase labels them, if present)."""
     return run_episode(env, expert.next_keypose, task_cfg, record=record, record_external=record_external,
-                       phase=lambda: getattr(expert, "phase", None), seed=seed)
+                       phase=lambda: getattr(expert, "phase", None), seed=seed, record_filter=record_filter)

@@ -14,7 +14,7 @@ from mindmap.sim.arm.panda import TABLE_TOP, PandaTaskEnv, enable_torsional_fric
 
 HALF = 0.025                    # cube half size, metres
 MIN_SEP = 0.20                  # minimum distance between cube centres, metres
-REGION = ((-0.15, 0.10), (-0.26, 0.26))   # x, y spawn ranges (world metres): the hand can stow everywhere
+REGION = ((-0.15, 0.04), (-0.26, 0.26))   # x, y spawn ranges (world metres): the hand stows and unstows everywhere
 ORDER = ("red", "green", "blue")          # bottom to top
 COLOURS = {"red": (0.85, 0.1, 0.1, 1), "green": (0.1, 0.75, 0.2, 1), "blue": (0.15, 0.3, 0.9, 1)}
 
@@ -29,11 +29,14 @@ class CubeStackingEnv(PandaTaskEnv):
         return list(self.cubes.values())
 
     def place_objects(self, rng: np.random.Generator) -> None:
-        points = []
+        points, tries = [], 0
         while len(points) < len(ORDER):  # rejection sampling of well-separated spawn points
             p = np.array([rng.uniform(*REGION[0]), rng.uniform(*REGION[1])])
             if all(np.linalg.norm(p - q) >= MIN_SEP for q in points):
                 points.append(p)
+            tries += 1
+            if tries % 200 == 0:  # the first points can leave no room for the last: start over
+                points = []
         for colour, p in zip(ORDER, points):
             yaw = rng.uniform(-np.pi / 6, np.pi / 6)
             self.set_free_pose(self.cubes[colour], [p[0], p[1], TABLE_TOP + HALF + 0.001],
@@ -76,8 +79,11 @@ class CubeStackingExpert(PickPlaceExpert):
 
     def plan(self):
         env: CubeStackingEnv = self.env
-        yield from self.look(np.array([-0.05, 0.0, TABLE_TOP + 0.45]))
+        home = np.array([-0.05, 0.0, TABLE_TOP + 0.45])
         for colour, below in (("green", "red"), ("blue", "green")):
+            # back to the look pose before every pick: the redundant arm drifts toward its joint limits
+            # over long OSC sequences, and this posture makes the next pick reliable
+            yield from self.look(home)
             pick = PickPlaceStep(obj_pos=lambda c=colour: env.cube_pos(c), obj_yaw=lambda c=colour: env.cube_yaw(c),
                                  grasp_dz=0.0, symmetric=np.pi / 2)
             yield from self.pick(pick)

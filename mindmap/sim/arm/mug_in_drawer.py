@@ -56,7 +56,9 @@ class MugInDrawerEnv(PandaTaskEnv):
             self.set_free_pose(self.decor[k], [c[0] + dx, c[1] + s * 0.065, c[2] + MUG_HALF_HEIGHT + 0.002],
                                _yaw_quat(s * np.pi / 2 + rng.uniform(-0.2, 0.2)))
         p = [rng.uniform(*MUG_REGION[0]), rng.uniform(*MUG_REGION[1]), TABLE_TOP + MUG_HALF_HEIGHT + 0.001]
-        self.set_free_pose(self.mug, p, _yaw_quat(rng.uniform(-np.pi, np.pi)))
+        # handle within 50 deg of +x or -x: the gripper then yaws at most 50 deg (near 90 the wrist jams)
+        yaw = rng.uniform(-np.radians(50), np.radians(50)) + np.pi * rng.integers(2)
+        self.set_free_pose(self.mug, p, _yaw_quat(yaw))
 
     # ------------------------------------------------------------ privileged state
 

@@ -22,11 +22,11 @@ BODY_R, BODY_HALF, BODY_DX = 0.022, 0.06, 0.025  # body cylinder along the drill
 CHUCK_R, CHUCK_HALF = 0.010, 0.015
 GRASP_Z = 0.10                         # grasp point on the handle axis above the drill's bottom
 DRILL_X, DRILL_Y = (0.34, 0.37), (-0.03, 0.03)
-BOX_INNER, BOX_H, BOX_WALL = 0.11, 0.10, 0.01
+BOX_INNER, BOX_H, BOX_WALL = 0.14, 0.10, 0.01
 BOX_TOP = 1.00                         # rim height
 LID_HALF_T = 0.008
 PEDESTAL_HALF = 0.13
-BOX_AZ_DEG = (62.0, 100.0)             # |azimuth| of the box centres, degrees (jittered by +-3)
+BOX_AZ_DEG = (62.0, 100.0)             # |azimuth| of the box centres, degrees (jittered by +-2)
 BOX_R = 0.55                           # radius of the box centres (jittered by +-0.02), metres
 SCAN_YAW = np.radians(80.0)
 FAR = (5.0, 5.0, -1.0)                 # parking spot of the open box's lid
@@ -74,7 +74,7 @@ class DrillInBoxEnv(Gr1TaskEnv):
         self.open_index = int(rng.integers(4))
         self.box_centres = []
         for i, az in enumerate(azs):
-            a = np.radians(az + rng.uniform(-3.0, 3.0))
+            a = np.radians(az + rng.uniform(-2.0, 2.0))
             r = BOX_R + rng.uniform(-0.02, 0.02)
             c = np.array([r * np.cos(a), r * np.sin(a), BOX_TOP - BOX_H / 2])
             self.box_centres.append(c)

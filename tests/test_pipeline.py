@@ -56,7 +56,8 @@ def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
     assert [(r["variant"], r["status"]) for r in table] == [("mindmap", "ok"), ("diffuser_actor", "ok")]
     assert all(int(r["episodes"]) == 1 for r in table)
     out = tmp_path / "out"
-    assert (out / "table.md").read_text().count("cube") >= 1 and (out / "success.png").stat().st_size > 1000
+    table_md = (out / "table.md").read_text()
+    assert "Cube Stacking" in table_md and "| diffuser_actor |" in table_md and (out / "success.png").stat().st_size > 1000
     cache = tmp_path / "cache"
     assert len(list((cache / "demos").iterdir())) == 1  # demos shared by both variants
     for stage in ("train", "eval"):

@@ -58,3 +58,26 @@ class TaskEnv(Protocol):
 
 class Expert(Protocol):
     def next_keypose(self) -> Keypose | None: ...         # None when the scripted plan is finished
+
+
+class ScriptedExpert:
+    """An Expert whose subclass writes plan() as a generator of (phase, Keypose); the phase of the
+    keypose being executed is readable as `self.phase` (the memory check and demo files use it)."""
+
+    def __init__(self, env):
+        self.env = env
+        self.phase: str | None = None
+        self._plan = None
+
+    def next_keypose(self) -> Keypose | None:
+        if self._plan is None:
+            self._plan = self.plan()
+        try:
+            self.phase, keypose = next(self._plan)
+        except StopIteration:
+            self.phase = None
+            return None
+        return keypose
+
+    def plan(self):
+        raise NotImplementedError

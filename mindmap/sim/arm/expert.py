@@ -7,11 +7,11 @@ pitched up (STOW orientation) so the wrist camera looks away from the table whil
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterator
+from typing import Callable
 
 import numpy as np
 
-from mindmap.sim.api import Keypose
+from mindmap.sim.api import Keypose, ScriptedExpert
 from mindmap.sim.arm.panda import DOWN_MAT, TABLE_TOP, rot_x, rot_z, yaw_down_quat
 from mindmap.sim.robosuite_env import mat_from_quat_wxyz, quat_wxyz_from_mat
 
@@ -47,28 +47,13 @@ class PickPlaceStep:
     yaw_offset: float = 0.0                 # gripper yaw relative to the object's yaw
 
 
-class PickPlaceExpert:
+class PickPlaceExpert(ScriptedExpert):
     """Subclasses write plan() as a generator of keyposes (built from look/pick/carry_and_place)."""
 
     def __init__(self, env):
-        self.env = env
-        self.phase: str | None = None
-        self._plan: Iterator[tuple[str, Keypose]] | None = None
+        super().__init__(env)
         self._grasp_offset = np.zeros(3)
         self._yaw = 0.0
-
-    def next_keypose(self) -> Keypose | None:
-        if self._plan is None:
-            self._plan = self.plan()
-        try:
-            self.phase, kp = next(self._plan)
-        except StopIteration:
-            self.phase = None
-            return None
-        return kp
-
-    def plan(self) -> Iterator[tuple[str, Keypose]]:
-        raise NotImplementedError
 
     # ------------------------------------------------------------ building blocks
 

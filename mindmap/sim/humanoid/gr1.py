@@ -20,11 +20,10 @@ are side grasps of a vertical cylinder in the handshake orientation; the idle ha
 """
 from __future__ import annotations
 
-from typing import Iterator
 
 import numpy as np
 
-from mindmap.sim.api import Keypose
+from mindmap.sim.api import Keypose, ScriptedExpert
 from mindmap.sim.robosuite_env import RobosuiteTaskEnv, quat_wxyz_from_mat, rotvec_from_quat_wxyz
 
 BASE_POS = (0.0, 0.0, 0.95)            # robot base (pelvis) world position, metres
@@ -240,31 +239,16 @@ def palm_normal(arm: str, yaw: float) -> np.ndarray:
     return rot_z(yaw) @ HANDSHAKE[arm][:, 2]
 
 
-class HumanoidExpert:
+class HumanoidExpert(ScriptedExpert):
     """Subclasses write plan() as a generator of (phase, Keypose) built from the helpers below."""
 
     def __init__(self, env):
-        self.env = env
-        self.phase: str | None = None
-        self._plan: Iterator[tuple[str, Keypose]] | None = None
+        super().__init__(env)
         s = env.robot_state()   # the idle hand keeps its start pose throughout
         self.pos = s.pos.copy()
         self.quat = s.quat.copy()
         self.closed = np.zeros(2)
         self.yaw = 0.0
-
-    def next_keypose(self) -> Keypose | None:
-        if self._plan is None:
-            self._plan = self.plan()
-        try:
-            self.phase, kp = next(self._plan)
-        except StopIteration:
-            self.phase = None
-            return None
-        return kp
-
-    def plan(self) -> Iterator[tuple[str, Keypose]]:
-        raise NotImplementedError
 
     # ------------------------------------------------------------ keypose helpers
 

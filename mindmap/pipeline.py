@@ -34,7 +34,7 @@ def demos_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
         out.mkdir(parents=True, exist_ok=True)
         save_config(cfg, out)
         start = time.perf_counter()
-        generate_demos(cfg, out)  # resumable on its own: finished episodes are kept
+        generate_demos(cfg, out, progress=progress)  # resumable on its own: finished episodes are kept
         _write_json(out / DONE, {"wall_s": time.perf_counter() - start})
     return out
 

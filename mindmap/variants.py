@@ -87,7 +87,7 @@ def smoke(cfg):  # seconds to a few minutes: tests and a first look
                num_cross_layers=1, num_self_layers=1, num_branch_layers=1)
     cfg = _set(cfg, "diffusion", sampler="ddim", train_steps=20, inference_steps=4)
     cfg = _set(cfg, "train", iterations=4, batch_size=2, val_every=2, num_threads=1)
-    return _set(cfg, "eval", episodes=2, integrate_every=2)
+    return _set(cfg, "eval", episodes=2, integrate_every=2, max_steps=100)
 
 
 def build_config(task: str = "cube_stacking", variant: str = "mindmap", seed: int = 0,

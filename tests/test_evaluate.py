@@ -9,7 +9,7 @@ from mindmap.variants import build_config
 
 @pytest.mark.slow
 def test_expert_succeeds_and_idle_fails_through_the_harness(tmp_path):
-    cfg = build_config("cube_stacking", preset="smoke")
+    cfg = build_config("cube_stacking", preset="smoke", overrides=["eval.max_steps=500"])  # a full expert episode
     expert = evaluate(cfg, "expert", episodes=2, out_csv=tmp_path / "expert.csv", progress=False)
     assert sum(r.success for r in expert) >= 1, expert  # the expert succeeds on ~92 % of seeds
     assert all(r.decisions >= 5 and r.steps > 0 for r in expert)

@@ -116,3 +116,15 @@ def test_failing_run_is_recorded_and_others_continue(tmp_path, cache):
     status = {r["variant"]: r for r in rows(tmp_path)}
     assert status["broken_input_size"]["status"] == "failed" and "input_size" in status["broken_input_size"]["error"]
     assert status["mindmap"]["status"] == "ok"
+
+
+@pytest.mark.slow
+def test_sweep_through_submitit_local_executor(tmp_path, cache):
+    """The slurm launcher path (submitit), with submitit's local executor running the real job."""
+    pytest.importorskip("submitit")
+    result = sweep(tmp_path, "--variants", "mindmap", "--seeds", "0", "--set", "features.extractor=rgb",
+                   "--launcher", "slurm", "--launcher-opt", "cluster=local",
+                   "--launcher-opt", f"folder={tmp_path / 'submitit'}")
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert [(r["variant"], r["status"], r["episodes"]) for r in rows(tmp_path)] == [("mindmap", "ok", "1")]
+    assert any((tmp_path / "submitit").rglob("*.out"))  # the job really ran under submitit

@@ -84,12 +84,14 @@ class PolicyActor:
         self.on_step(0)
 
     def on_step(self, step):
-        if step % self.cfg.eval.integrate_every:
-            return
+        if step % self.cfg.eval.integrate_every == 0:
+            self._observe(step)
+
+    def _observe(self, step):
         frame = self.env.render_ego()
         feats = self.tokens.features(frame.rgb[None])[0]
         self.tokens.integrate(frame.rgb, frame.depth, frame.intrinsics, frame.cam_to_world, frame.robot_mask, feats)
-        self.latest = (frame, feats)
+        self.latest, self.latest_step = (frame, feats), step
 
     def _batch(self) -> dict:
         from mindmap.data.tokens import keypose_arrays
@@ -112,6 +114,8 @@ class PolicyActor:
                 for key, v in batch.items()}
 
     def choose_next(self):
+        if self.latest_step != self.env.steps:  # the demos also record a frame whenever a keypose ends
+            self._observe(self.env.steps)
         with torch.inference_mode():
             out = self.policy.sample(self._batch(), generator=self.generator)
         keypose = Keypose(pos=out["pos"][0].numpy().astype(np.float64), quat=out["quat"][0].numpy().astype(np.float64),

@@ -45,6 +45,8 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede any mujoco import
+if os.environ.get("CUDA_VISIBLE_DEVICES") == "":  # "no GPU" (set by submitit jobs): robosuite's EGL does int("")
+    del os.environ["CUDA_VISIBLE_DEVICES"]
 
 import contextlib
 import subprocess

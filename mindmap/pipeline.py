@@ -6,20 +6,18 @@ and a finished stage is never redone (resume after a kill picks up at the first 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import time
 from pathlib import Path
 
 from mindmap.config import ExperimentConfig, from_json, save_config, stage_hash
+from mindmap.results import atomic_write_text
 
 DONE = "DONE.json"  # a stage directory is finished when this file exists
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(data, indent=2))
 
 
 def stage_dir(cfg: ExperimentConfig, root: Path, stage: str) -> Path:

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Literal
 
+from mindmap.atomic import atomic_write_text
+
 
 class ConfigError(ValueError):
     """A bad override, key or value; CLIs turn it into exit code 2."""
@@ -231,9 +233,7 @@ def from_json(text: str) -> ExperimentConfig:
 def save_config(cfg: ExperimentConfig, directory: str | Path) -> Path:
     """Write `config.json` into `directory` atomically."""
     path = Path(directory) / "config.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(to_json(cfg))
-    tmp.replace(path)
+    atomic_write_text(path, to_json(cfg))
     return path
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
+import io
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from mindmap.atomic import atomic_write_text
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, apply_overrides, load_config
 from mindmap.sim import get_task
@@ -68,37 +69,48 @@ class ExpertActor:
 
 
 class PolicyActor:
-    """Integrates ego frames into the episode's map and samples keyposes from a trained policy."""
+    """Integrates ego frames into the episode's map and samples keyposes from a trained policy.
+
+    A policy without reconstruction tokens (model.inputs "rgbd") sees only the frame at each
+    decision, so only that frame is rendered and featurized (the map would be unused).
+    """
 
     def __init__(self, env, cfg: ExperimentConfig, policy, pca=None):
         from mindmap.data.tokens import TokenBuilder
         self.env, self.cfg, self.policy = env, cfg, policy
         self.tokens = TokenBuilder(cfg, env.spec, pca)
         self.generator = torch.Generator().manual_seed(cfg.seed)
+        self.uses_memory = "mesh" in cfg.model.inputs
 
     def reset(self, seed):
         self.tokens.reset()
         self.rng = np.random.default_rng([seed, 0])
         self.history = [self.env.robot_state()]   # keypose 0 is the start pose, as in the demos
-        self.latest = None
+        self.latest, self.latest_step = None, -1
         self.on_step(0)
 
     def on_step(self, step):
-        if step % self.cfg.eval.integrate_every == 0:
+        if self.uses_memory and step % self.cfg.eval.integrate_every == 0:
             self._observe(step)
 
     def _observe(self, step):
         frame = self.env.render_ego()
         feats = self.tokens.features(frame.rgb[None])[0]
-        self.tokens.integrate(frame.rgb, frame.depth, frame.intrinsics, frame.cam_to_world, frame.robot_mask, feats)
+        if self.uses_memory:
+            self.tokens.integrate(frame.rgb, frame.depth, frame.intrinsics, frame.cam_to_world, frame.robot_mask, feats)
         self.latest, self.latest_step = (frame, feats), step
 
     def _batch(self) -> dict:
         from mindmap.data.tokens import keypose_arrays
+        from mindmap.policy.model import token_streams
         frame, feats = self.latest
-        streams = {"rgbd": self.tokens.camera_tokens(frame.depth, frame.intrinsics, frame.cam_to_world, feats),
-                   "mesh": self.tokens.mesh_tokens(self.rng)}
-        if self.cfg.model.external_camera:
+        wanted = token_streams(self.cfg.model)  # build only what the policy reads: mesh extraction is costly
+        streams = {}
+        if "rgbd" in wanted:
+            streams["rgbd"] = self.tokens.camera_tokens(frame.depth, frame.intrinsics, frame.cam_to_world, feats)
+        if "mesh" in wanted:
+            streams["mesh"] = self.tokens.mesh_tokens(self.rng)
+        if "ext" in wanted:
             ext = self.env.render_external()
             streams["ext"] = self.tokens.camera_tokens(ext.depth, ext.intrinsics, ext.cam_to_world,
                                                        self.tokens.features(ext.rgb[None])[0])
@@ -154,41 +166,63 @@ def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
 
 
 def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | None = None,
-             episodes: int | None = None, out_csv: Path | None = None, progress: bool = True) -> list[EpisodeResult]:
-    """Evaluate over held-out seeds eval.seed_offset + i; per-episode rows go to `out_csv` (atomic)."""
-    spec = get_task(cfg.task.name)
-    env = spec.make_env(cfg.task)
-    if actor == "policy":
-        from mindmap.train import load_policy
-        policy, _ = load_policy(checkpoint)
-        pca_path = Path(checkpoint) / "pca.npz"
-        from mindmap.features.pca import PCA
-        agent = PolicyActor(env, cfg, policy, PCA.load(pca_path) if pca_path.is_file() else None)
-    elif actor == "expert":
-        agent = ExpertActor(env)
-    elif actor == "idle":
-        agent = IdleActor(env)
-    else:
-        raise ConfigError(f"actor {actor!r}: expected policy, expert or idle")
+             episodes: int | None = None, out_csv: Path | None = None, progress: bool = True,
+             resume: bool = False) -> list[EpisodeResult]:
+    """Evaluate over held-out seeds eval.seed_offset + i, in seed order.
+
+    Each finished episode is written to `out_csv` at once (atomically, all rows so far), so a
+    killed evaluation loses at most the episode in progress; with resume=True the episodes
+    already in `out_csv` are kept and only the missing seeds are run.
+    """
     n = episodes if episodes is not None else cfg.eval.episodes
-    results = []
-    try:
-        for i in tqdm(range(n), desc=f"eval {cfg.task.name} {actor}", disable=not progress):
-            results.append(run_episode(env, agent, cfg.eval.seed_offset + i, cfg))
-    finally:
-        env.close()
+    seeds = [cfg.eval.seed_offset + i for i in range(n)]
+    done = {r.seed: r for r in read_episodes_csv(out_csv)} if resume and out_csv and Path(out_csv).is_file() else {}
+    todo = [seed for seed in seeds if seed not in done]
+    if todo:
+        env, agent = _make_actor(cfg, actor, checkpoint)
+        try:
+            for seed in tqdm(todo, desc=f"eval {cfg.task.name} {actor}", disable=not progress):
+                done[seed] = run_episode(env, agent, seed, cfg)
+                if out_csv is not None:
+                    write_episodes_csv([done[s] for s in seeds if s in done], Path(out_csv))
+        finally:
+            env.close()
+    results = [done[s] for s in seeds]
     if out_csv is not None:
         write_episodes_csv(results, Path(out_csv))
     return results
 
 
+def _make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None):
+    if actor not in ("policy", "expert", "idle"):
+        raise ConfigError(f"actor {actor!r}: expected policy, expert or idle")
+    env = get_task(cfg.task.name).make_env(cfg.task)
+    if actor == "expert":
+        return env, ExpertActor(env)
+    if actor == "idle":
+        return env, IdleActor(env)
+    from mindmap.features.pca import PCA
+    from mindmap.train import load_policy
+    policy, _ = load_policy(checkpoint)
+    pca_path = Path(checkpoint) / "pca.npz"
+    return env, PolicyActor(env, cfg, policy, PCA.load(pca_path) if pca_path.is_file() else None)
+
+
+FIELDS = list(EpisodeResult.__annotations__)
+
+
 def write_episodes_csv(results: list[EpisodeResult], path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(asdict(results[0]) if results else EpisodeResult.__annotations__))
-        writer.writeheader()
-        writer.writerows(asdict(r) for r in results)
-    os.replace(tmp, path)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=FIELDS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(asdict(r) for r in results)
+    atomic_write_text(path, buffer.getvalue())
+
+
+def read_episodes_csv(path: Path) -> list[EpisodeResult]:
+    with open(path, newline="") as f:
+        return [EpisodeResult(int(r["seed"]), r["success"] == "True", int(r["steps"]), int(r["decisions"]),
+                              float(r["wall_s"]), r["failure_reason"]) for r in csv.DictReader(f)]
 
 
 def checkpoint_config(checkpoint: Path, overrides: list[str]) -> ExperimentConfig:

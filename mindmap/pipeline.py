@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from mindmap.config import ExperimentConfig, from_json, save_config, stage_hash
-from mindmap.results import atomic_write_text
+from mindmap.atomic import atomic_write_text
 
 DONE = "DONE.json"  # a stage directory is finished when this file exists
 
@@ -71,10 +71,12 @@ def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict
         checkpoint = train_stage(cfg, root, progress)
         out.mkdir(parents=True, exist_ok=True)
         save_config(cfg, out)
-        start = time.perf_counter()
-        results = evaluate(cfg, "policy", checkpoint, out_csv=out / "episodes.csv", progress=progress)
-        _write_json(out / DONE, {"wall_s": time.perf_counter() - start, "episodes": len(results),
-                                 "successes": sum(r.success for r in results)})
+        results = evaluate(cfg, "policy", checkpoint, out_csv=out / "episodes.csv", progress=progress,
+                           resume=True)  # a killed evaluation keeps its finished episodes
+        reasons = sorted({r.failure_reason for r in results if not r.success})
+        _write_json(out / DONE, {"wall_s": sum(r.wall_s for r in results), "episodes": len(results),
+                                 "successes": sum(r.success for r in results),
+                                 "failures": {k: sum(r.failure_reason == k for r in results) for k in reasons}})
     return json.loads((out / DONE).read_text())
 
 

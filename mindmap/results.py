@@ -17,12 +17,12 @@ import contextlib
 import csv
 import io
 import math
-import os
 import subprocess
 import sys
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from mindmap.atomic import atomic_write_bytes, atomic_write_text
 
 COLUMNS = ("task", "variant", "seed", "episodes", "successes", "success_rate", "train_time_s",
            "eval_time_s", "config_hash", "git_commit", "status", "error")
@@ -200,37 +200,6 @@ def _csv_text(rows: list[dict]) -> str:
     for row in rows:
         writer.writerow([_format(row[c]) for c in COLUMNS])
     return buffer.getvalue()
-
-
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write `text` to `path` via tmp file + fsync + os.replace; never a half-written `path`."""
-    _atomic_write_bytes(Path(path), text.encode("utf-8"))
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to a tmp file beside `path`, fsync, os.replace; the tmp file is removed on any failure."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # 0o666 & umask, like a plain open()
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    _fsync_dir(path.parent)  # make the rename itself durable across a power loss
-
-
-def _fsync_dir(directory: Path) -> None:
-    with contextlib.suppress(OSError):  # not supported on every platform / file system
-        fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
 
 
 @contextlib.contextmanager
@@ -491,7 +460,7 @@ def plot_success(rows: list[dict], path: str | Path, variants: list[str] | None 
     plt.close(fig)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write_bytes(path, buffer.getvalue())
+    atomic_write_bytes(path, buffer.getvalue())
     return path
 
 

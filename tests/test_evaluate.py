@@ -28,3 +28,61 @@ def test_checkpoint_settings_cannot_be_overridden(tmp_path):
             checkpoint_config(tmp_path, [bad])
     assert main(["--checkpoint", str(tmp_path), "--set", "features.extractor=rgb"]) == 2
     assert main(["--checkpoint", str(tmp_path), "--task", "cube_stacking"]) == 2
+
+
+def test_killed_evaluation_resumes_from_its_finished_episodes(tmp_path, monkeypatch):
+    import mindmap.evaluate as ev
+    cfg = build_config("cube_stacking", preset="smoke", overrides=["eval.max_steps=20"])
+    out = tmp_path / "episodes.csv"
+    calls = []
+    real = ev.run_episode
+
+    def dies_on_third(env, actor, seed, cfg):
+        calls.append(seed)
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # the kill arrives during the third episode
+        return real(env, actor, seed, cfg)
+
+    monkeypatch.setattr(ev, "run_episode", dies_on_third)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(cfg, "idle", episodes=4, out_csv=out, progress=False)
+    assert [r.seed for r in ev.read_episodes_csv(out)] == [cfg.eval.seed_offset, cfg.eval.seed_offset + 1]
+    monkeypatch.setattr(ev, "run_episode", real)
+    calls.clear()
+    monkeypatch.setattr(ev, "run_episode", lambda *a: calls.append(a[2]) or real(*a))
+    results = evaluate(cfg, "idle", episodes=4, out_csv=out, progress=False, resume=True)
+    assert calls == [cfg.eval.seed_offset + 2, cfg.eval.seed_offset + 3]  # only the missing seeds ran
+    assert [r.seed for r in results] == [cfg.eval.seed_offset + i for i in range(4)]
+    assert ev.read_episodes_csv(out) == results and all(r.steps == 20 for r in results)
+
+
+@pytest.mark.parametrize("variant, integrates", [("mindmap", True), ("diffuser_actor", False)])
+def test_policy_actor_builds_a_map_only_when_the_policy_reads_it(variant, integrates):
+    """A memory-less policy sees only the decision frame, so evaluation skips the map entirely."""
+    import torch
+    from mindmap.evaluate import PolicyActor
+    from mindmap.sim import get_task
+    cfg = build_config("cube_stacking", variant, preset="smoke", overrides=["features.extractor=rgb"])
+    env = get_task("cube_stacking").make_env(cfg.task)
+    seen = []
+
+    class HoldStill:  # stands in for a trained policy: returns the current pose, records its inputs
+        def sample(self, batch, generator=None):
+            seen.append(sorted(k for k in batch if k.endswith("_xyz")))
+            s = env.robot_state()
+            return {"pos": torch.tensor(s.pos)[None], "quat": torch.tensor(s.quat)[None],
+                    "closedness": torch.tensor(s.closedness)[None], "head_yaw": torch.zeros(1)}
+    try:
+        env.reset(0)
+        actor = PolicyActor(env, cfg, HoldStill())
+        calls = []
+        actor.tokens.integrate = lambda *a: calls.append(a)
+        actor.reset(0)
+        for step in range(1, 5):
+            env.step_toward(env.robot_state())
+            actor.on_step(step)
+        actor.choose_next()
+    finally:
+        env.close()
+    assert bool(calls) == integrates
+    assert ("mesh_xyz" in seen[0]) == integrates and "rgbd_xyz" in seen[0]

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mindmap import results
+from mindmap.atomic import atomic_write_text
 
 # Published success rates in percent (100 episodes per task), copied from shared/REFERENCE.md,
 # section "Published results". None = not reported by the paper. "humanoid_average" is the
@@ -228,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     print(text, end="")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        results.atomic_write_text(args.out, text)
+        atomic_write_text(args.out, text)
         print(f"wrote {args.out}", file=sys.stderr)
     return code
 

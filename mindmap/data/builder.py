@@ -12,6 +12,7 @@ build survive a kill and are not redone.
 """
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from mindmap.atomic import atomic_write_bytes
 from mindmap.config import ExperimentConfig, save_config
 from mindmap.data.demo_file import list_episodes, read_episode
 from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays
@@ -49,9 +51,9 @@ def is_complete(directory: Path) -> bool:
 
 
 def _save_npz(path: Path, arrays: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 def split_episodes(seeds: list[int], val_fraction: float) -> tuple[list[int], list[int]]:

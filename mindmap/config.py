@@ -112,6 +112,10 @@ class ExperimentConfig:
 
 SECTIONS = ("task", "reconstruction", "features", "model", "diffusion", "train", "eval")
 
+# Bumped when the map built from the same config changes (2: far pixels are no longer integrated),
+# so datasets, checkpoints and evaluations made with an older map are rebuilt, not reused.
+RECONSTRUCTION_VERSION = 2
+
 # Which config parts each cached stage depends on: a stage's hash changes only when these do.
 STAGE_DEPENDENCIES = {
     "demos": ("task",),
@@ -251,5 +255,7 @@ def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12) -> str:
     for part in STAGE_DEPENDENCIES[stage]:  # a whole section, a top-level field, or section.field
         section, _, name = part.partition(".")
         payload[part] = data[section][name] if name else data[section]
+    if any(part.startswith("reconstruction") for part in STAGE_DEPENDENCIES[stage]):
+        payload["reconstruction_version"] = RECONSTRUCTION_VERSION
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(f"{stage}:{blob}".encode()).hexdigest()[:length]

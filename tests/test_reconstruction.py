@@ -9,7 +9,8 @@ import pytest
 
 from mindmap.config import ReconstructionConfig
 from mindmap.reconstruction import FeatureTSDF, sample_vertices
-from mindmap.reconstruction.synthetic import Box, Scene, intrinsics_matrix, look_at, render
+from mindmap.reconstruction.synthetic import (Box, Scene, intrinsics_matrix, look_at, orbit_poses, render,
+                                              tabletop_scene)
 
 SIZE = 64                      # image H = W in pixels
 VOXEL = 0.01
@@ -201,6 +202,27 @@ def test_mask_and_workspace_limit_what_is_integrated_and_returned():
     assert len(verts) > 50 and (np.abs(verts[:, :2]) <= 0.05 + 1e-6).all()
     assert len(uncropped.featurized_vertices()[0]) > 5 * len(verts)
     assert cropped.memory_bytes() < uncropped.memory_bytes()
+
+
+def test_pixels_far_outside_the_workspace_are_not_integrated_and_vertices_inside_are_kept():
+    """A table over a floor 0.75 m below: with a workspace around the table top the floor is never
+    fused (marching cubes no longer walks it), while the vertices in the box stay on the surface."""
+    scene, k = tabletop_scene(), intrinsics_matrix(96, 96, fovy_deg=60.0)
+    box = (-0.45, -0.35, -0.05, 0.45, 0.35, 0.3)
+    maps = {crop: FeatureTSDF(_cfg(crop_to_workspace=crop), feature_dim=4, workspace=box) for crop in (True, False)}
+    for pose in orbit_poses(4, radius=0.9, height=0.7, sweep_deg=120.0, start_deg=-60.0):
+        depth, ids, _ = render(scene, k, pose, 96, 96)
+        for recon in maps.values():
+            recon.integrate(depth, _rgb(ids), _const(1.0, size=96), k, pose)
+    full = {crop: np.asarray(recon._volume.extract_triangle_mesh().vertices) for crop, recon in maps.items()}
+    assert (full[False][:, 2] < -0.5).sum() > 1000 and (full[True][:, 2] < -0.5).sum() == 0  # the floor
+    inside, _ = maps[True].featurized_vertices()
+    reference, _ = maps[False].featurized_vertices()
+    reference = reference[((reference >= box[:3]) & (reference <= box[3:])).all(axis=1)]
+    assert len(inside) >= 0.97 * len(reference)
+    on_surface = {name: np.mean(np.abs(scene.distance(v)) < 0.5 * VOXEL) for name, v in
+                  (("skipped", inside), ("fused", reference))}
+    assert on_surface["skipped"] >= on_surface["fused"] - 0.01 and on_surface["skipped"] > 0.9, on_surface
 
 
 def test_reset_memory_and_save_ply(tmp_path):

@@ -15,6 +15,10 @@ from . import fusion, validation
 from .feature_grid import FeatureGrid
 
 _TSDF = o3d.pipelines.integration
+# pixels farther than this many truncation bands outside the workspace are not integrated: a voxel is
+# updated only within one band of its pixel's depth, which is at most ~1.5 bands along a ray at the
+# image corners (75 deg fov); the rest covers the marching-cubes neighbour of the crop boundary
+WORKSPACE_MARGIN = 2.5
 
 
 def _rigid_inverse(pose: np.ndarray) -> np.ndarray:
@@ -34,7 +38,8 @@ class FeatureTSDF:
     f <- alpha * measured + (1 - alpha) * f, the first observation copies.
 
     workspace: optional (xmin, ymin, zmin, xmax, ymax, zmax) world box; with
-    cfg.crop_to_workspace, vertices outside it are dropped and no features are stored outside it.
+    cfg.crop_to_workspace, vertices outside it are dropped, no features are stored outside it, and
+    depth pixels whose surface lies far outside it are not integrated (see WORKSPACE_MARGIN).
     """
 
     def __init__(self, cfg: ReconstructionConfig, feature_dim: int, workspace=None):
@@ -52,6 +57,7 @@ class FeatureTSDF:
         self.workspace = self._check_workspace(workspace)
         self._grid = FeatureGrid(cfg.voxel_size, self.feature_dim, np.dtype(cfg.feature_dtype))
         self._intrinsics_cache: dict = {}
+        self._rays: dict = {}
         self.reset()
 
     @staticmethod
@@ -111,6 +117,8 @@ class FeatureTSDF:
             valid = (depth >= self.cfg.depth_min) & (depth <= self.cfg.depth_max)
         if mask is not None:
             valid &= mask
+        if self.workspace is not None and self.cfg.crop_to_workspace:
+            valid &= self._sees_workspace(depth, k, pose)
         clean = np.where(valid, depth, np.float32(0.0))   # open3d skips depth 0
 
         rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
@@ -137,6 +145,27 @@ class FeatureTSDF:
         address = self._grid.locate_cells(cells, fusion.CELL, cell, offset)
         rows = fusion.feature_index(u, v, clean.shape, features.shape[:2])
         self._grid.fuse(address, features.reshape(-1, self.feature_dim), rows, cfg.blend_alpha)
+
+    def _sees_workspace(self, depth, k, pose) -> np.ndarray:
+        """(H,W) bool: pixels whose surface point lies within the workspace box dilated by
+        WORKSPACE_MARGIN truncation bands. Farther pixels (floor, walls, metres away) could only
+        touch voxels outside the crop, yet made up ~97 % of the mesh that marching cubes walked."""
+        height, width = depth.shape
+        key = (height, width, *k[:2].ravel())
+        if key not in self._rays:   # camera-frame ray directions with z = 1, per intrinsics
+            u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+            self._rays[key] = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1]], axis=-1)
+        rays = self._rays[key]
+        with np.errstate(invalid="ignore"):
+            z = np.where(np.isfinite(depth), depth, 0.0).astype(np.float32)
+        margin = WORKSPACE_MARGIN * self.trunc
+        lo, hi = self.workspace[:3] - margin, self.workspace[3:] + margin
+        inside = np.ones(depth.shape, dtype=bool)
+        for axis in range(3):  # world coordinate = R[axis] . (x z, y z, z) + t[axis], one axis at a time
+            r = pose[axis, :3].astype(np.float32)
+            world = (r[0] * rays[..., 0] + r[1] * rays[..., 1] + r[2]) * z + np.float32(pose[axis, 3])
+            inside &= (world >= lo[axis]) & (world <= hi[axis])
+        return inside
 
     def _in_workspace(self, keys: np.ndarray, cell: int = 1) -> np.ndarray:
         """Which keys (3, n) of `cell`-voxel cubes touch the workspace box dilated by one voxel

@@ -123,6 +123,19 @@ def test_executor_reaches_commanded_pose(cube_env):
     assert execute_keypose(env, target, timeout=40) == 0  # already there: no steps
 
 
+def test_failure_reasons_tell_never_picked_from_dropped(cube_env):
+    """An untouched scene is "not_picked"; a cube moved elsewhere and let go is "dropped_object"."""
+    from mindmap.sim.arm.cube_stacking import HALF
+    from mindmap.sim.arm.panda import TABLE_TOP
+    env = cube_env
+    env.reset(7)
+    assert env.failure_reason() == "not_picked"
+    spawn = env.cube_pos("green")
+    env.set_free_pose(env.cubes["green"], [spawn[0] + 0.06, spawn[1], TABLE_TOP + HALF + 0.001], [1.0, 0, 0, 0])
+    env.sim.forward()
+    assert env.failure_reason() == "dropped_object"
+
+
 COLD_SCRIPT = r"""
 import json, numpy as np
 from mindmap.config import TaskConfig

@@ -41,6 +41,7 @@ class CubeStackingEnv(PandaTaskEnv):
             yaw = rng.uniform(-np.pi / 6, np.pi / 6)
             self.set_free_pose(self.cubes[colour], [p[0], p[1], TABLE_TOP + HALF + 0.001],
                                [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        self.spawn_xy = {colour: np.array(p) for colour, p in zip(ORDER, points)}  # for failure_reason
         self.placed = ["red"]  # colours forming the stack so far (updated by the expert's plan)
 
     def cube_pos(self, colour: str) -> np.ndarray:
@@ -67,10 +68,14 @@ class CubeStackingEnv(PandaTaskEnv):
             return None
         if abs(self.cube_pos("red")[2] - (TABLE_TOP + HALF)) > 0.01:
             return "stack_moved"
+        if any(self.is_grasping(c) for c in self.cubes.values()):
+            return "still_held"
+        moved = [c for c in ("green", "blue") if np.linalg.norm(self.cube_pos(c)[:2] - self.spawn_xy[c]) > 0.015]
+        if not moved:
+            return "not_picked"
         for upper, lower in (("green", "red"), ("blue", "green")):
-            on_table = abs(self.cube_pos(upper)[2] - (TABLE_TOP + HALF)) < 0.01
-            if not self._on_top(upper, lower) and not on_table and not self.is_grasping(self.cubes[upper]):
-                return "dropped_object"
+            if upper in moved and not self._on_top(upper, lower):
+                return "dropped_object"  # moved, released, and not where it belongs
         return "timeout"
 
 

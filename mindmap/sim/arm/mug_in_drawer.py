@@ -59,6 +59,7 @@ class MugInDrawerEnv(PandaTaskEnv):
         # handle within 50 deg of +x or -x: the gripper then yaws at most 50 deg (near 90 the wrist jams)
         yaw = rng.uniform(-np.radians(50), np.radians(50)) + np.pi * rng.integers(2)
         self.set_free_pose(self.mug, p, _yaw_quat(yaw))
+        self.mug_spawn_xy = np.array(p[:2])  # tells "never picked up" from "dropped" in failure_reason
 
     # ------------------------------------------------------------ privileged state
 
@@ -93,8 +94,11 @@ class MugInDrawerEnv(PandaTaskEnv):
             return "wrong_target"
         if self.in_bin(self.target):
             return "toppled" if not self.mug_upright() else "timeout"
-        if not self.is_grasping(self.mug) and self.mug_axis_pos()[2] < TABLE_TOP + 0.06:
-            return "dropped_object"
+        if self.is_grasping(self.mug):
+            return "still_held"
+        if self.mug_axis_pos()[2] < TABLE_TOP + 0.06:  # on the table: where it started, or elsewhere
+            moved = np.linalg.norm(self.body_pos(self.mug.root_body)[:2] - self.mug_spawn_xy)
+            return "dropped_object" if moved > 0.015 else "not_picked"
         return "timeout"
 
 

@@ -1,0 +1,166 @@
+"""Where the policy looks (the paper's Figure 5): a top-down view of one decision's context tokens,
+coloured by the first cross-attention layer's weights (action query -> context, mean over heads,
+final denoising step), with the current ego view inset.
+
+    python tools/visualize_attention.py --checkpoint runs/train/<mug_in_drawer-mindmap dir> \
+        --seed 1000000 --phase transport --out results/attention/mug_in_drawer.png
+
+The episode runs closed loop with the policy (evaluation's PolicyActor); the pictured decision is
+the first one taken while the gripper holds the object (--phase transport, the decisive phase of the
+memory check) or decision number --decision. Reconstruction tokens are circles, current RGB-D
+tokens squares; the star is the predicted keypose, the cross the gripper now. World metres, x
+forward from the robot, y left.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from mindmap.evaluate import PolicyActor, checkpoint_config, run_episode  # noqa: E402
+from mindmap.features.pca import PCA  # noqa: E402
+from mindmap.policy.model import token_streams  # noqa: E402
+from mindmap.sim import get_task  # noqa: E402
+from mindmap.train import load_policy  # noqa: E402
+
+
+class AttentionProbe:
+    """Forward hook on one MultiHeadAttention: keeps the last call's weights (B, H, Nq, Nk)."""
+
+    def __init__(self, attn):
+        self.attn, self.weights = attn, None
+        attn.register_forward_hook(self._hook)
+
+    def _hook(self, module, args, output):
+        query, context, query_pos, context_pos, key_mask = (list(args) + [None])[:5]
+        q = module.rotary.rotate(module._heads(module.q(query)), module.rotary(query_pos))
+        k = module.rotary.rotate(module._heads(module.k(context)), module.rotary(context_pos))
+        logits = q @ k.transpose(-1, -2) / module.head_dim ** 0.5
+        if key_mask is not None:
+            logits = logits.masked_fill(~key_mask[:, None, None, :], float("-inf"))
+        self.weights = torch.softmax(logits, dim=-1)
+
+
+class DecisionRecorder(PolicyActor):
+    """PolicyActor that keeps, per decision: ego RGB, gripper state, keypose, and the tokens it saw."""
+
+    def __init__(self, *args, probe: AttentionProbe | None = None, **kw):
+        super().__init__(*args, **kw)
+        self.probe, self.decisions = probe, []
+
+    def choose_next(self):
+        held = bool(self.env.robot_state().closedness.max() > 0.5)
+        keypose = super().choose_next()
+        frame, _ = self.latest
+        record = dict(rgb=frame.rgb.copy(), frame=frame, state=self.env.robot_state(), keypose=keypose,
+                      held=held, step=self.env.steps,
+                      cue=np.array([self.env.body_pos(n) for n in self.env.cue_body_names()]))
+        if self.probe is not None:
+            record["weights"] = self.probe.weights[0].mean(0).mean(0).numpy()  # heads, then effectors
+            record["batch"] = self.last_batch
+        self.decisions.append(record)
+        return keypose
+
+    def _batch(self):
+        self.last_batch = super()._batch()
+        return self.last_batch
+
+
+def load_actor(checkpoint: Path, overrides=(), probe: bool = True):
+    cfg = checkpoint_config(checkpoint, list(overrides))
+    env = get_task(cfg.task.name).make_env(cfg.task)
+    policy, _ = load_policy(checkpoint)
+    pca = PCA.load(checkpoint / "pca.npz") if (checkpoint / "pca.npz").is_file() else None
+    attention = AttentionProbe(policy.model.cross_layers[0].attn) if probe else None
+    return cfg, env, DecisionRecorder(env, cfg, policy, pca, probe=attention)
+
+
+def context_points(cfg, batch: dict):
+    """(xyz (N,3) world metres, stream name per token) in the order the policy concatenates them."""
+    xyz, names = [], []
+    for stream in token_streams(cfg.model):
+        points = batch[f"{stream}_xyz"][0].numpy()
+        xyz.append(points)
+        names += [stream] * len(points)
+    return np.concatenate(xyz), np.array(names)
+
+
+def plot(cfg, record: dict, workspace, path: Path, title: str) -> None:
+    xyz, names = context_points(cfg, record["batch"])
+    mask = np.concatenate([record["batch"][f"{s}_mask"][0].numpy() for s in token_streams(cfg.model)])
+    box = np.asarray(workspace)
+    mask &= ((xyz >= box[:3]) & (xyz <= box[3:])).all(axis=1)  # the policy drops tokens outside the box too
+    weights = record["weights"]
+    top = weights[mask].max()
+    fig, (ax, inset) = plt.subplots(1, 2, figsize=(12, 6.2), gridspec_kw={"width_ratios": [1.45, 1]})
+    order = np.argsort(weights)  # strongest drawn last, on top
+    for stream, marker in (("mesh", "o"), ("rgbd", "s"), ("ext", "^")):
+        sel = order[(names[order] == stream) & mask[order]]
+        if len(sel):
+            sc = ax.scatter(xyz[sel, 0], xyz[sel, 1], c=weights[sel], s=4 + 250 * weights[sel] / top, marker=marker,
+                            cmap="inferno", vmin=0, vmax=top, linewidths=0,
+                            label=f"{'reconstruction' if stream == 'mesh' else 'current RGB-D' if stream == 'rgbd' else 'external'}"
+                                  f" tokens ({len(sel)})")
+    fig.colorbar(sc, ax=ax, fraction=0.04, label="attention weight (first cross-attention, mean over heads)")
+    now, goal = record["state"].pos[0], record["keypose"].pos[0]
+    if len(record["cue"]):
+        ax.plot(record["cue"][:, 0], record["cue"][:, 1], "D", ms=11, mfc="none", mec="deepskyblue", mew=2,
+                label="cue (target), privileged")
+    ax.plot(*now[:2], "x", color="blue", ms=12, mew=3, label="gripper now")
+    ax.plot(*goal[:2], "*", color="lime", ms=18, mec="k", label="predicted keypose")
+    ax.set_xlim(box[0], box[3]), ax.set_ylim(box[1], box[4])
+    ax.set_aspect("equal"), ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)"), ax.set_facecolor("0.85")
+    ax.legend(loc="lower left", fontsize=7)
+    inset.imshow(record["rgb"]), inset.set_title("ego view at this decision", fontsize=9), inset.axis("off")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def pick_decision(decisions: list, phase: str, index: int | None) -> int:
+    if index is not None:
+        if not 0 <= index < len(decisions):
+            raise SystemExit(f"--decision {index}: the episode took {len(decisions)} decisions")
+        return index
+    held = [i for i, d in enumerate(decisions) if d["held"]]
+    if phase == "transport" and held:
+        return held[min(2, len(held) - 1)]  # after grasp and lift: the carry decision
+    return len(decisions) // 2
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", type=Path, required=True)
+    parser.add_argument("--seed", type=int, default=1_000_000)
+    parser.add_argument("--phase", default="transport", choices=["transport", "middle"])
+    parser.add_argument("--decision", type=int)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="eval or sampler override, e.g. --set eval.max_steps=300")
+    args = parser.parse_args(argv)
+    cfg, env, actor = load_actor(args.checkpoint, args.overrides)
+    if "mesh" not in cfg.model.inputs:
+        print(f"note: {cfg.variant} has no reconstruction tokens; only current-view tokens are shown")
+    try:
+        result = run_episode(env, actor, args.seed, cfg)
+    finally:
+        env.close()
+    i = pick_decision(actor.decisions, args.phase, args.decision)
+    title = (f"{cfg.task.name} {cfg.variant}, seed {args.seed} ({'success' if result.success else result.failure_reason}),"
+             f" decision {i + 1}/{len(actor.decisions)} at step {actor.decisions[i]['step']}")
+    plot(cfg, actor.decisions[i], env.spec.workspace, args.out, title)
+    print(f"wrote {args.out}: {title}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mindmap import results
+from mindmap import atomic, results
 from mindmap.results import COLUMNS, aggregate, append_run, finished_keys, read_runs, run_row, wilson_interval
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -106,7 +106,7 @@ def test_crash_between_tmp_write_and_replace_keeps_the_original(tmp_path, monkey
         assert Path(src).read_bytes().count(b"\n") == 5  # the tmp file was complete: header + 4 rows
         raise OSError("simulated crash before os.replace")
 
-    monkeypatch.setattr(results.os, "replace", crash)
+    monkeypatch.setattr(atomic.os, "replace", crash)
     with pytest.raises(OSError, match="simulated crash"):
         append_run(path, HAND_MADE[3])
     assert path.read_bytes() == before and len(read_runs(path)) == 3

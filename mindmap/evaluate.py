@@ -79,10 +79,13 @@ class PolicyActor:
         from mindmap.data.tokens import TokenBuilder
         self.env, self.cfg, self.policy = env, cfg, policy
         self.tokens = TokenBuilder(cfg, env.spec, pca)
-        self.generator = torch.Generator().manual_seed(cfg.seed)
+        self.generator = torch.Generator()
         self.uses_memory = "mesh" in cfg.model.inputs
 
     def reset(self, seed):
+        # noise and token sampling depend on (run seed, episode seed) only: a resumed evaluation
+        # reproduces the episodes an uninterrupted one would have run
+        self.generator.manual_seed(int(np.random.SeedSequence([self.cfg.seed, seed]).generate_state(1)[0]))
         self.tokens.reset()
         self.rng = np.random.default_rng([seed, 0])
         self.history = [self.env.robot_state()]   # keypose 0 is the start pose, as in the demos

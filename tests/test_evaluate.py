@@ -86,3 +86,4 @@ def test_policy_actor_builds_a_map_only_when_the_policy_reads_it(variant, integr
         env.close()
     assert bool(calls) == integrates
     assert ("mesh_xyz" in seen[0]) == integrates and "rgbd_xyz" in seen[0]
+

@@ -128,3 +128,17 @@ def test_sweep_through_submitit_local_executor(tmp_path, cache):
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     assert [(r["variant"], r["status"], r["episodes"]) for r in rows(tmp_path)] == [("mindmap", "ok", "1")]
     assert any((tmp_path / "submitit").rglob("*.out"))  # the job really ran under submitit
+
+
+def test_policy_episodes_do_not_depend_on_the_episodes_before_them(cache):
+    """Resume relies on it: episode k run alone equals episode k run after others (smoke policy)."""
+    from mindmap.evaluate import evaluate
+    overrides = ["features.extractor=rgb", "eval.max_steps=40"]
+    cfg = build_config("cube_stacking", "diffuser_actor", preset="smoke", overrides=overrides)
+    checkpoint = pipeline.train_stage(cfg, cache, progress=False)
+    both = evaluate(cfg, "policy", checkpoint, episodes=2, progress=False)
+    later = build_config("cube_stacking", "diffuser_actor", preset="smoke",
+                         overrides=overrides + [f"eval.seed_offset={cfg.eval.seed_offset + 1}"])
+    alone = evaluate(later, "policy", checkpoint, episodes=1, progress=False)
+    strip = lambda r: (r.seed, r.success, r.steps, r.decisions, r.failure_reason)  # noqa: E731
+    assert strip(alone[0]) == strip(both[1])

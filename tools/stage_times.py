@@ -36,7 +36,8 @@ def _rows(cache: Path):
         done = json.loads(path.read_text())
         n = max(done["episodes"], 1)
         yield ("eval", path.parent.name, done["wall_s"],
-               f"{done['successes']}/{done['episodes']} successes, {done['wall_s'] / n:.1f} s/episode")
+               f"{done['successes']}/{done['episodes']} successes, {done['wall_s'] / n:.1f} s/episode; failures "
+               + (", ".join(f"{k} {v}" for k, v in done.get("failures", {}).items()) or "none"))
 
 
 def table(cache: Path) -> str:

@@ -121,7 +121,8 @@ STAGE_DEPENDENCIES = {
     "demos": ("task",),
     "dataset": ("task", "reconstruction", "features", "model.history", "model.external_camera",
                 "train.val_fraction"),  # history length is stored; the PCA is fit on the training split
-    "train": ("task", "reconstruction", "features", "model", "diffusion", "train", "seed"),
+    "train": ("task", "reconstruction", "features", "model", "diffusion.train_steps", "diffusion.position_schedule",
+              "diffusion.rotation_schedule", "train", "seed"),  # the sampler only matters at evaluation
     "eval": ("task", "reconstruction", "features", "model", "diffusion", "train", "eval", "seed"),
 }
 

@@ -132,7 +132,8 @@ class PolicyActor:
         if self.latest_step != self.env.steps:  # the demos also record a frame whenever a keypose ends
             self._observe(self.env.steps)
         with torch.inference_mode():
-            out = self.policy.sample(self._batch(), generator=self.generator)
+            out = self.policy.sample(self._batch(), generator=self.generator, sampler=self.cfg.diffusion.sampler,
+                                     steps=self.cfg.diffusion.inference_steps)  # the eval config's, not the checkpoint's
         keypose = Keypose(pos=out["pos"][0].numpy().astype(np.float64), quat=out["quat"][0].numpy().astype(np.float64),
                           closedness=(out["closedness"][0].numpy() > 0.5).astype(np.float64),
                           head_yaw=float(out["head_yaw"][0]) if self.env.spec.has_head else 0.0)

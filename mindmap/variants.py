@@ -72,7 +72,10 @@ def cpu(cfg):  # real results on a 2-core machine within hours
     # 3000 steps ~ 15-20 min; one thread, because two threads on a shared 2-core box ran 5x slower
     cfg = _set(cfg, "model", embedding_dim=60, num_heads=4, num_history_layers=1,
                num_cross_layers=2, num_self_layers=2, num_branch_layers=1, fps_ratio=0.2)
-    cfg = _set(cfg, "diffusion", sampler="ddim", inference_steps=10)
+    # DDPM, 25 of the 100 steps: with 100 "scaled_linear" steps alpha_bar(T) = 0.48, so sampling from pure noise
+    # starts off the training distribution and deterministic DDIM never corrects it (results/sampler_check:
+    # validation position error 4.5 cm for DDIM-10, 4.1 for DDIM-100, 2.3 for DDPM-100, 2.1 for DDPM-25)
+    cfg = _set(cfg, "diffusion", sampler="ddpm", inference_steps=25)
     cfg = _set(cfg, "train", iterations=3000, batch_size=16, lr=3e-4, val_every=250, num_threads=1)
     return _set(cfg, "eval", episodes=50, integrate_every=2)  # integrate as often as demos record
 

@@ -86,6 +86,8 @@ class TrainConfig:
     val_every: int = 1000
     val_fraction: float = 0.1         # share of episodes held out for validation
     num_threads: int = 2
+    init_from: str = ""               # checkpoint dir (its best.pt) or .pt file whose weights start training;
+                                      # the optimiser and LR schedule start fresh ("train further")
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import torch
 from torch.utils.data import default_collate
 
 from mindmap.cli import add_config_arguments, entry_point, load_imports
-from mindmap.config import ConfigError, ExperimentConfig, from_dict, load_config, save_config, to_dict
+from mindmap.config import ConfigError, ExperimentConfig, from_dict, load_config, save_config, stage_hash, to_dict
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
 
 LOG_FIELDS = ("iteration", "lr", "total", "pos", "rot", "closedness", "head_yaw", "val_total", "elapsed_s")
@@ -129,7 +129,8 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
     log_path = out / "log.csv"
     if (out / "last.pt").exists():
         state = torch.load(out / "last.pt", weights_only=False)
-        if state["config"] != to_dict(cfg) or state["meta"] != meta:
+        # only what training depends on must match (eval-only fields, e.g. the sampler, may differ)
+        if stage_hash(from_dict(state["config"]), "train") != stage_hash(cfg, "train") or state["meta"] != meta:
             raise ConfigError(f"{out / 'last.pt'} was written by a different config; use another --out")
         policy.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
@@ -139,6 +140,8 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
         elapsed_before = state["elapsed_s"]
         _truncate_log(log_path, iteration)
         print(f"resuming from {out / 'last.pt'} at iteration {iteration}")
+    elif cfg.train.init_from:
+        init_weights(policy, Path(cfg.train.init_from), meta)
     save_config(cfg, out)
     print(describe_parameters(policy))
 
@@ -194,6 +197,21 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
                 final_train_loss=losses["total"].item() if losses else float("nan"),
                 final_val_loss=val, seconds=seconds, it_per_s=ran / seconds if seconds > 0 else float("nan"),
                 num_parameters=parameter_count(policy))
+
+
+def init_weights(policy: Policy, source: Path, meta: dict) -> None:
+    """Load the model weights of `source` (a checkpoint dir's best.pt, or a .pt file) into `policy`."""
+    path = source / "best.pt" if source.is_dir() else source
+    if not path.is_file():
+        raise ConfigError(f"train.init_from={str(source)!r}: no checkpoint there (expected a dir with best.pt or a .pt)")
+    state = torch.load(path, weights_only=False)
+    if state["meta"] != meta:
+        raise ConfigError(f"train.init_from={str(source)!r}: trained for {state['meta']}, this run needs {meta}")
+    try:
+        policy.load_state_dict(state["model"])
+    except RuntimeError as error:
+        raise ConfigError(f"train.init_from={str(source)!r}: a different model architecture ({error})") from None
+    print(f"initialised from {path} (trained {state['iteration']} iterations)")
 
 
 def load_policy(checkpoint_dir, which: str = "best") -> tuple[Policy, ExperimentConfig]:

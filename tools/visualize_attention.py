@@ -92,6 +92,32 @@ def context_points(cfg, batch: dict):
     return np.concatenate(xyz), np.array(names)
 
 
+def in_view(frame, xyz: np.ndarray) -> np.ndarray:
+    """(N,) bool: world points (N,3) in front of the ego camera and inside its image (OpenCV pinhole)."""
+    cam = (np.linalg.inv(frame.cam_to_world) @ np.c_[xyz, np.ones(len(xyz))].T)[:3].T
+    z = np.where(cam[:, 2] > 1e-6, cam[:, 2], np.nan)
+    u = frame.intrinsics[0, 0] * cam[:, 0] / z + frame.intrinsics[0, 2]
+    v = frame.intrinsics[1, 1] * cam[:, 1] / z + frame.intrinsics[1, 2]
+    h, w = frame.depth.shape
+    with np.errstate(invalid="ignore"):
+        return (u >= 0) & (u < w) & (v >= 0) & (v < h)
+
+
+def attention_split(cfg, record: dict, workspace) -> dict:
+    """Shares of the first cross-attention's weight on current-view tokens, reconstruction tokens in the
+    current view, and reconstruction tokens out of it (what only the memory can supply)."""
+    xyz, names = context_points(cfg, record["batch"])
+    mask = np.concatenate([record["batch"][f"{s}_mask"][0].numpy() for s in token_streams(cfg.model)])
+    box = np.asarray(workspace)
+    mask &= ((xyz >= box[:3]) & (xyz <= box[3:])).all(axis=1)
+    w = np.where(mask, record["weights"], 0.0)
+    mesh, visible = names == "mesh", in_view(record["frame"], xyz)
+    total = w.sum()
+    return {"current_view_tokens": w[~mesh].sum() / total, "map_in_view": w[mesh & visible].sum() / total,
+            "map_out_of_view": w[mesh & ~visible].sum() / total,
+            "map_tokens_out_of_view": int((mesh & ~visible & mask).sum()), "map_tokens": int((mesh & mask).sum())}
+
+
 def plot(cfg, record: dict, workspace, path: Path, title: str) -> None:
     xyz, names = context_points(cfg, record["batch"])
     mask = np.concatenate([record["batch"][f"{s}_mask"][0].numpy() for s in token_streams(cfg.model)])
@@ -155,8 +181,12 @@ def main(argv=None) -> int:
     finally:
         env.close()
     i = pick_decision(actor.decisions, args.phase, args.decision)
+    split = attention_split(cfg, actor.decisions[i], env.spec.workspace)
     title = (f"{cfg.task.name} {cfg.variant}, seed {args.seed} ({'success' if result.success else result.failure_reason}),"
-             f" decision {i + 1}/{len(actor.decisions)} at step {actor.decisions[i]['step']}")
+             f" decision {i + 1}/{len(actor.decisions)} at step {actor.decisions[i]['step']}\n"
+             f"attention: current view {split['current_view_tokens']:.0%}, map in view {split['map_in_view']:.0%}, "
+             f"map out of view {split['map_out_of_view']:.0%} ({split['map_tokens_out_of_view']} of "
+             f"{split['map_tokens']} map tokens are out of view)")
     plot(cfg, actor.decisions[i], env.spec.workspace, args.out, title)
     print(f"wrote {args.out}: {title}")
     return 0

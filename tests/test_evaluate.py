@@ -67,7 +67,7 @@ def test_policy_actor_builds_a_map_only_when_the_policy_reads_it(variant, integr
     seen = []
 
     class HoldStill:  # stands in for a trained policy: returns the current pose, records its inputs
-        def sample(self, batch, generator=None):
+        def sample(self, batch, generator=None, sampler=None, steps=None):
             seen.append(sorted(k for k in batch if k.endswith("_xyz")))
             s = env.robot_state()
             return {"pos": torch.tensor(s.pos)[None], "quat": torch.tensor(s.quat)[None],

@@ -119,7 +119,8 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
         print(f"[{index}/{len(todo)}] {cfg.task.name} {cfg.variant} seed={cfg.seed}: {row['status']} "
               f"success={row['success_rate']} ({elapsed / 60:.1f} min elapsed, "
               f"~{elapsed / index * (len(todo) - index) / 60:.1f} min left)", flush=True)
-    results.write_outputs(csv_path, variants, tasks)
+    # the table covers the whole sweep definition, so a run restricted by --variants/--tasks does not hide earlier rows
+    results.write_outputs(csv_path, _unique(sweep["variants"] + variants), _unique(sweep["tasks"] + tasks))
     if failures:
         print(f"{len(failures)} run(s) failed:", file=sys.stderr)
         for row in failures:

@@ -3,6 +3,7 @@ either the old complete file or the new one, never a half-written one (stdlib on
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import uuid
 from pathlib import Path
@@ -28,6 +29,19 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def save_figure(fig, path: str | Path, dpi: float | None = None) -> Path:
+    """Lay out a matplotlib figure, write it as PNG to `path` atomically (parent dirs made), close it."""
+    import matplotlib.pyplot as plt  # only callers that already use matplotlib get here
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    plt.close(fig)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, buffer.getvalue())
+    return path
 
 
 def _fsync_dir(directory: Path) -> None:

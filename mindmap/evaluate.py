@@ -77,10 +77,12 @@ class PolicyActor:
 
     def __init__(self, env, cfg: ExperimentConfig, policy, pca=None):
         from mindmap.data.tokens import TokenBuilder
+        from mindmap.policy.model import token_streams
         self.env, self.cfg, self.policy = env, cfg, policy
         self.tokens = TokenBuilder(cfg, env.spec, pca)
         self.generator = torch.Generator()
-        self.uses_memory = "mesh" in cfg.model.inputs
+        self.streams = token_streams(cfg.model)  # build only what the policy reads: mesh extraction is costly
+        self.uses_memory = "mesh" in self.streams
 
     def reset(self, seed):
         # noise and token sampling depend on (run seed, episode seed) only: a resumed evaluation
@@ -105,15 +107,13 @@ class PolicyActor:
 
     def _batch(self) -> dict:
         from mindmap.data.tokens import keypose_arrays
-        from mindmap.policy.model import token_streams
         frame, feats = self.latest
-        wanted = token_streams(self.cfg.model)  # build only what the policy reads: mesh extraction is costly
         streams = {}
-        if "rgbd" in wanted:
+        if "rgbd" in self.streams:
             streams["rgbd"] = self.tokens.camera_tokens(frame.depth, frame.intrinsics, frame.cam_to_world, feats)
-        if "mesh" in wanted:
+        if self.uses_memory:
             streams["mesh"] = self.tokens.mesh_tokens(self.rng)
-        if "ext" in wanted:
+        if "ext" in self.streams:
             ext = self.env.render_external()
             streams["ext"] = self.tokens.camera_tokens(ext.depth, ext.intrinsics, ext.cam_to_world,
                                                        self.tokens.features(ext.rgb[None])[0])

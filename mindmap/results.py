@@ -22,7 +22,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mindmap.atomic import atomic_write_bytes, atomic_write_text
+from mindmap.atomic import atomic_write_text, save_figure
 
 COLUMNS = ("task", "variant", "seed", "episodes", "successes", "success_rate", "train_time_s",
            "eval_time_s", "config_hash", "git_commit", "status", "error")
@@ -454,14 +454,7 @@ def plot_success(rows: list[dict], path: str | Path, variants: list[str] | None 
     ax.set_title(f"{title} (error bars: Wilson 95 % on pooled episodes)", fontsize=10)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
-    plt.close(fig)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(path, buffer.getvalue())
-    return path
+    return save_figure(fig, path)
 
 
 def write_outputs(csv_path: str | Path, variants: list[str] | None = None,

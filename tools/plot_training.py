@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mindmap.atomic import save_figure  # noqa: E402
 from mindmap.policy.model import POSITION_WEIGHT  # noqa: E402
 
 
@@ -60,9 +61,7 @@ def main(argv=None) -> int:
               f"best val {np.nanmin(log['val_total']) if val.any() else float('nan'):.2f}")
     ax.set_yscale("log"), ax.set_xlabel("iteration"), ax.set_ylabel("loss (log scale)")
     ax.grid(alpha=0.3, which="both"), ax.legend(fontsize=7)
-    fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=110)
+    save_figure(fig, args.out, dpi=110)
     print(f"wrote {args.out}")
     return 0
 

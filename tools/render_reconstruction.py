@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mindmap.atomic import save_figure  # noqa: E402
 from mindmap.data.demo_file import read_episode  # noqa: E402
 from mindmap.data.tokens import TokenBuilder  # noqa: E402
 from mindmap.reconstruction.export import pca_colors  # noqa: E402
@@ -42,10 +43,7 @@ def plot(verts, feats, rgb, ego_rgb, title: str, path: Path) -> None:
         ax.set_aspect("equal"), ax.set_title(name), ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)")
     axes[2].imshow(ego_rgb), axes[2].set_title("last ego frame"), axes[2].axis("off")
     fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def main(argv=None) -> int:

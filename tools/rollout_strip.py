@@ -18,6 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mindmap.atomic import save_figure  # noqa: E402
 from mindmap.evaluate import run_episode  # noqa: E402
 from visualize_attention import load_actor  # noqa: E402
 
@@ -49,10 +50,7 @@ def draw(rows: list, path: Path, title: str, max_cols: int = 14) -> None:
             ax.set_title(f"step {d['step']}", fontsize=7)
         axes[r, 0].text(-0.1, 0.5, label, transform=axes[r, 0].transAxes, rotation=90, ha="right", va="center", fontsize=8)
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def main(argv=None) -> int:

@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from mindmap.atomic import save_figure  # noqa: E402
 from mindmap.evaluate import PolicyActor, checkpoint_config, run_episode  # noqa: E402
 from mindmap.features.pca import PCA  # noqa: E402
 from mindmap.policy.model import token_streams  # noqa: E402
@@ -146,10 +147,7 @@ def plot(cfg, record: dict, workspace, path: Path, title: str) -> None:
     ax.legend(loc="lower left", fontsize=7)
     inset.imshow(record["rgb"]), inset.set_title("ego view at this decision", fontsize=9), inset.axis("off")
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def pick_decision(decisions: list, phase: str, index: int | None) -> int:

@@ -118,6 +118,10 @@ SECTIONS = ("task", "reconstruction", "features", "model", "diffusion", "train",
 # so datasets, checkpoints and evaluations made with an older map are rebuilt, not reused.
 RECONSTRUCTION_VERSION = 2
 
+# Bumped per task when its scene, physics or expert changes, so its demos and everything built from them
+# are remade. A task absent here is version 1 and adds nothing to the hash (caches made before this existed stay valid).
+TASK_VERSIONS: dict[str, int] = {}
+
 # Which config parts each cached stage depends on: a stage's hash changes only when these do.
 STAGE_DEPENDENCIES = {
     "demos": ("task",),
@@ -260,5 +264,7 @@ def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12) -> str:
         payload[part] = data[section][name] if name else data[section]
     if any(part.startswith("reconstruction") for part in STAGE_DEPENDENCIES[stage]):
         payload["reconstruction_version"] = RECONSTRUCTION_VERSION
+    if "task" in STAGE_DEPENDENCIES[stage] and TASK_VERSIONS.get(cfg.task.name, 1) != 1:
+        payload["task_version"] = TASK_VERSIONS[cfg.task.name]
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(f"{stage}:{blob}".encode()).hexdigest()[:length]

@@ -120,7 +120,7 @@ RECONSTRUCTION_VERSION = 2
 
 # Bumped per task when its scene, physics or expert changes, so its demos and everything built from them
 # are remade. A task absent here is version 1 and adds nothing to the hash (caches made before this existed stay valid).
-TASK_VERSIONS: dict[str, int] = {}
+TASK_VERSIONS: dict[str, int] = {"drill_in_box": 2}  # 2: the drill is released lower
 
 # Which config parts each cached stage depends on: a stage's hash changes only when these do.
 STAGE_DEPENDENCIES = {

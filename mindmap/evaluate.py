@@ -192,7 +192,7 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
         finally:
             env.close()
     results = [done[s] for s in seeds]
-    if out_csv is not None:
+    if out_csv is not None and not todo:  # nothing ran: still leave exactly these seeds' rows
         write_episodes_csv(results, Path(out_csv))
     return results
 

@@ -141,7 +141,9 @@ class DrillInBoxExpert(HumanoidExpert):
         target = centre - env._drill_cx * np.array([np.cos(drill_yaw), np.sin(drill_yaw), 0.0])
         target[2] = BOX_TOP
         yield from self.carry_to(env.side, target, carry_z=TABLE_TOP + GRASP_Z + 0.15,
-                                 drop_dz=GRASP_Z - 0.02, hand_yaw=hand_yaw)  # drill bottom 2 cm below the rim
+                                 drop_dz=GRASP_Z - 0.07, hand_yaw=hand_yaw)
+        # drill bottom 7 cm below the rim, 3 cm above the floor: released higher, the body could hang on the open
+        # hand's thumb and the retreat dragged it out of the box (seeds 18, 26, 29; results/memory_check)
 
 
 ENV_CLASS = DrillInBoxEnv

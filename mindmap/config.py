@@ -120,7 +120,8 @@ RECONSTRUCTION_VERSION = 2
 
 # Bumped per task when its scene, physics or expert changes, so its demos and everything built from them
 # are remade. A task absent here is version 1 and adds nothing to the hash (caches made before this existed stay valid).
-TASK_VERSIONS: dict[str, int] = {"drill_in_box": 2}  # 2: the drill is released lower
+TASK_VERSIONS: dict[str, int] = {"drill_in_box": 2,    # 2: the drill is released 3 cm above the box floor
+                                  "cube_stacking": 2}  # 2: a cube is released 12 mm above the stack
 
 # Which config parts each cached stage depends on: a stage's hash changes only when these do.
 STAGE_DEPENDENCIES = {

@@ -71,11 +71,13 @@ def test_hash_is_a_known_constant():
 
 def test_task_version_remakes_only_that_tasks_caches(monkeypatch):
     import mindmap.config as config
+    stages = ("demos", "dataset", "train", "eval")
     cube, mug = (build_config(t, "mindmap", seed=0, preset="cpu") for t in ("cube_stacking", "mug_in_drawer"))
-    before = {t: [stage_hash(c, s) for s in ("demos", "dataset", "train", "eval")] for t, c in (("c", cube), ("m", mug))}
+    monkeypatch.delitem(config.TASK_VERSIONS, "cube_stacking", raising=False)
+    unversioned = [stage_hash(cube, s) for s in stages]
+    mug_hashes = [stage_hash(mug, s) for s in stages]
     monkeypatch.setitem(config.TASK_VERSIONS, "cube_stacking", 1)  # version 1 is the unversioned hash
-    assert [stage_hash(cube, s) for s in ("demos", "dataset", "train", "eval")] == before["c"]
-    monkeypatch.setitem(config.TASK_VERSIONS, "cube_stacking", 2)
-    after = [stage_hash(cube, s) for s in ("demos", "dataset", "train", "eval")]
-    assert all(a != b for a, b in zip(after, before["c"]))
-    assert [stage_hash(mug, s) for s in ("demos", "dataset", "train", "eval")] == before["m"]
+    assert [stage_hash(cube, s) for s in stages] == unversioned
+    monkeypatch.setitem(config.TASK_VERSIONS, "cube_stacking", 3)
+    assert all(a != b for a, b in zip([stage_hash(cube, s) for s in stages], unversioned))
+    assert [stage_hash(mug, s) for s in stages] == mug_hashes

@@ -13,6 +13,7 @@ from mindmap.sim.arm.expert import PickPlaceExpert, PickPlaceStep
 from mindmap.sim.arm.panda import TABLE_TOP, PandaTaskEnv, enable_torsional_friction
 
 HALF = 0.025                    # cube half size, metres
+PLACE_DROP = 0.012              # release height of a cube above the one below, metres
 MIN_SEP = 0.20                  # minimum distance between cube centres, metres
 REGION = ((-0.15, 0.04), (-0.26, 0.26))   # x, y spawn ranges (world metres): the hand stows and unstows everywhere
 ORDER = ("red", "green", "blue")          # bottom to top
@@ -92,7 +93,9 @@ class CubeStackingExpert(PickPlaceExpert):
             pick = PickPlaceStep(obj_pos=lambda c=colour: env.cube_pos(c), obj_yaw=lambda c=colour: env.cube_yaw(c),
                                  grasp_dz=0.0, symmetric=np.pi / 2)
             yield from self.pick(pick)
-            place = lambda b=below: env.cube_pos(b) + np.array([0.0, 0.0, 2 * HALF + 0.004])
+            # released 12 mm above the cube below: pressed onto it (the old 4 mm), the fingers' release kicked
+            # the cube off the stack (seeds 3, 9, 36, 44 of 50; all four succeed with the drop)
+            place = lambda b=below: env.cube_pos(b) + np.array([0.0, 0.0, 2 * HALF + PLACE_DROP])
             yield from self.carry_and_place(place, place_yaw=lambda b=below: env.cube_yaw(b), symmetric=np.pi / 2,
                                             obj_pos=lambda c=colour: env.cube_pos(c))
             env.placed.append(colour)

@@ -273,3 +273,24 @@ def test_reproduce_paper_table_runs_the_sweeps_without_from(tmp_path, monkeypatc
     assert [c[:3] for c in calls] == [["paper", "--preset", "smoke"], ["ablations", "--preset", "smoke"]]
     assert calls[0][-2:] == ["--jobs", "2"] and (tmp_path / "paper-smoke" / "runs.csv").exists()
     assert "| mindmap | 60 % [31-83] (1/4 tasks) |" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- tools/failure_table.py
+
+def test_failure_table_counts_reasons_per_run(tmp_path):
+    from mindmap.config import save_config
+    from mindmap.evaluate import EpisodeResult, write_episodes_csv
+    from mindmap.variants import build_config
+    spec = importlib.util.spec_from_file_location("failure_table", ROOT / "tools" / "failure_table.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    run = tmp_path / "eval" / "mug-run"
+    run.mkdir(parents=True)
+    save_config(build_config("mug_in_drawer", "diffuser_actor", seed=2, preset="smoke"), run)
+    write_episodes_csv([EpisodeResult(0, True, 90, 8, 1.0, ""), EpisodeResult(1, False, 500, 20, 1.0, "not_picked"),
+                        EpisodeResult(2, False, 300, 12, 1.0, "not_picked"),
+                        EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")], run / "episodes.csv")
+    lines = tool.failure_table(tmp_path).splitlines()
+    assert lines[0] == "| task | variant | seed | episodes | success | not_picked | wrong_target |"
+    assert lines[2] == "| mug_in_drawer | diffuser_actor | 2 | 4 | 1 (25 %) | 2 | 1 |"
+    assert tool.main(["--cache", str(tmp_path / "nowhere")]) == 2

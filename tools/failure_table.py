@@ -1,0 +1,52 @@
+"""Failure reasons per evaluation run in a sweep cache, as a markdown table (for results/ANALYSIS.md).
+
+    python tools/failure_table.py --cache runs [--out results/failures.md]
+
+Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the run's
+config.json. One row per run: successes, then the count of each failure reason any run reported.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter
+from pathlib import Path
+
+from mindmap.atomic import atomic_write_text
+from mindmap.config import load_config
+from mindmap.evaluate import read_episodes_csv
+
+
+def failure_table(cache: Path) -> str:
+    runs = []
+    for path in sorted(cache.glob("eval/*/episodes.csv")):
+        cfg = load_config(path.parent)
+        episodes = read_episodes_csv(path)
+        reasons = Counter(e.failure_reason for e in episodes if not e.success)
+        runs.append((cfg.task.name, cfg.variant, cfg.seed, len(episodes), sum(e.success for e in episodes), reasons))
+    columns = sorted({reason for *_, reasons in runs for reason in reasons})
+    lines = ["| task | variant | seed | episodes | success | " + " | ".join(columns) + " |",
+             "|---|---|---|---|---|" + "---|" * len(columns)]
+    for task, variant, seed, n, wins, reasons in sorted(runs, key=lambda r: r[:3]):
+        cells = [task, variant, str(seed), str(n), f"{wins} ({100 * wins / max(n, 1):.0f} %)"]
+        lines.append("| " + " | ".join(cells + [str(reasons.get(c, 0)) for c in columns]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cache", type=Path, default=Path("runs"))
+    parser.add_argument("--out", type=Path, help="also write the table here")
+    args = parser.parse_args(argv)
+    if not (args.cache / "eval").is_dir():
+        print(f"--cache {args.cache}: no eval/ folder (expected a sweep cache such as runs/)", file=sys.stderr)
+        return 2
+    table = failure_table(args.cache)
+    if args.out:
+        atomic_write_text(args.out, table)
+    print(table, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -189,7 +189,10 @@ class FeatureGrid:
             stored = self._scratch.get("stored", table.shape, self.dtype)
             torch.from_numpy(stored).copy_(torch.from_numpy(table))    # the cast, into a kept buffer
         if self.dtype == np.float16:
-            bad = ((stored.view(np.uint16) & 0x7C00) == 0x7C00).any()   # exponent all ones: inf/NaN
+            # exponent all ones (inf/NaN) <=> magnitude bits >= 0x7C00; one kept buffer, one reduction
+            magnitude = np.bitwise_and(stored.view(np.uint16), 0x7FFF,
+                                       out=self._scratch.get("magnitude", stored.shape, np.uint16))
+            bad = magnitude.max(initial=0) >= 0x7C00
         else:
             bad = not np.isfinite(stored).all()
         if not bad:

@@ -3,7 +3,7 @@
     python tools/failure_table.py --cache runs [--out results/failures.md]
 
 Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the run's
-config.json. One row per run: successes, then the count of each failure reason any run reported.
+config.json. One row per run (task, variant, seed, demos): successes, then the count of each failure reason any run reported.
 """
 from __future__ import annotations
 
@@ -23,12 +23,13 @@ def failure_table(cache: Path) -> str:
         cfg = load_config(path.parent)
         episodes = read_episodes_csv(path)
         reasons = Counter(e.failure_reason for e in episodes if not e.success)
-        runs.append((cfg.task.name, cfg.variant, cfg.seed, len(episodes), sum(e.success for e in episodes), reasons))
+        runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, len(episodes),
+                     sum(e.success for e in episodes), reasons))
     columns = sorted({reason for *_, reasons in runs for reason in reasons})
-    lines = ["| task | variant | seed | episodes | success | " + " | ".join(columns) + " |",
-             "|---|---|---|---|---|" + "---|" * len(columns)]
-    for task, variant, seed, n, wins, reasons in sorted(runs, key=lambda r: r[:3]):
-        cells = [task, variant, str(seed), str(n), f"{wins} ({100 * wins / max(n, 1):.0f} %)"]
+    lines = ["| task | variant | seed | demos | episodes | success | " + " | ".join(columns) + " |",
+             "|---|---|---|---|---|---|" + "---|" * len(columns)]
+    for task, variant, seed, demos, n, wins, reasons in sorted(runs, key=lambda r: r[:4]):
+        cells = [task, variant, str(seed), str(demos), str(n), f"{wins} ({100 * wins / max(n, 1):.0f} %)"]
         lines.append("| " + " | ".join(cells + [str(reasons.get(c, 0)) for c in columns]) + " |")
     return "\n".join(lines) + "\n"
 

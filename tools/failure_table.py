@@ -3,7 +3,8 @@
     python tools/failure_table.py --cache runs [--out results/failures.md]
 
 Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the run's
-config.json. One row per run (task, variant, seed, demos): successes, then the count of each failure reason any run reported.
+config.json. One row per run (task, variant, seed, demos): successes, then the count of each
+failure reason any run reported.
 """
 from __future__ import annotations
 

@@ -47,3 +47,10 @@ def test_help_documents_every_flag():
     for flag in ("--preset", "--tasks", "--variants", "--seeds", "--set", "--import", "--out", "--dry-run",
                  "--launcher", "--jobs"):
         assert flag in out
+
+
+def test_protocol_script_usage_error_exits_2():
+    from pathlib import Path
+    script = Path(__file__).resolve().parent.parent / "experiments" / "protocol.sh"
+    done = subprocess.run(["bash", str(script), "paper", "mug_in_drawer"], capture_output=True, text=True)
+    assert done.returncode == 2 and "usage:" in done.stderr

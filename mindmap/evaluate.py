@@ -223,6 +223,12 @@ def write_episodes_csv(results: list[EpisodeResult], path: Path) -> None:
     atomic_write_text(path, buffer.getvalue())
 
 
+def failure_counts(results: list[EpisodeResult]) -> dict[str, int]:
+    """{failure reason: episodes}, over the failed episodes, in reason order."""
+    reasons = sorted({r.failure_reason for r in results if not r.success})
+    return {k: sum(not r.success and r.failure_reason == k for r in results) for k in reasons}
+
+
 def read_episodes_csv(path: Path) -> list[EpisodeResult]:
     with open(path, newline="") as f:
         return [EpisodeResult(int(r["seed"]), r["success"] == "True", int(r["steps"]), int(r["decisions"]),
@@ -265,10 +271,7 @@ def main(argv=None) -> int:
         cfg = build_config(task=args.task or "cube_stacking", preset=args.preset, overrides=args.overrides)
     results = evaluate(cfg, args.actor, args.checkpoint, args.episodes, args.out)
     wins = sum(r.success for r in results)
-    reasons = {}
-    for r in results:
-        if not r.success:
-            reasons[r.failure_reason] = reasons.get(r.failure_reason, 0) + 1
+    reasons = failure_counts(results)
     print(f"{cfg.task.name} {args.actor}: {wins}/{len(results)} successes ({100 * wins / max(len(results), 1):.0f} %)"
           f"; failures: {reasons or 'none'}")
     return 0

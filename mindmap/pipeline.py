@@ -65,7 +65,7 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
 
 
 def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
-    from mindmap.evaluate import evaluate
+    from mindmap.evaluate import evaluate, failure_counts
     out = stage_dir(cfg, root, "eval")
     if not (out / DONE).is_file():
         checkpoint = train_stage(cfg, root, progress)
@@ -73,10 +73,8 @@ def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict
         save_config(cfg, out)
         results = evaluate(cfg, "policy", checkpoint, out_csv=out / "episodes.csv", progress=progress,
                            resume=True)  # a killed evaluation keeps its finished episodes
-        reasons = sorted({r.failure_reason for r in results if not r.success})
         _write_json(out / DONE, {"wall_s": sum(r.wall_s for r in results), "episodes": len(results),
-                                 "successes": sum(r.success for r in results),
-                                 "failures": {k: sum(r.failure_reason == k for r in results) for k in reasons}})
+                                 "successes": sum(r.success for r in results), "failures": failure_counts(results)})
     return json.loads((out / DONE).read_text())
 
 

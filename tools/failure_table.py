@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections import Counter
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
 from mindmap.config import load_config
-from mindmap.evaluate import read_episodes_csv
+from mindmap.evaluate import failure_counts, read_episodes_csv
 
 
 def failure_table(cache: Path) -> str:
@@ -23,9 +22,8 @@ def failure_table(cache: Path) -> str:
     for path in sorted(cache.glob("eval/*/episodes.csv")):
         cfg = load_config(path.parent)
         episodes = read_episodes_csv(path)
-        reasons = Counter(e.failure_reason for e in episodes if not e.success)
         runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, len(episodes),
-                     sum(e.success for e in episodes), reasons))
+                     sum(e.success for e in episodes), failure_counts(episodes)))
     columns = sorted({reason for *_, reasons in runs for reason in reasons})
     lines = ["| task | variant | seed | demos | episodes | success | " + " | ".join(columns) + " |",
              "|---|---|---|---|---|---|" + "---|" * len(columns)]

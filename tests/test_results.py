@@ -294,3 +294,43 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     assert lines[0] == "| task | variant | seed | demos | episodes | success | not_picked | wrong_target |"
     assert lines[2] == "| mug_in_drawer | diffuser_actor | 2 | 2 | 4 | 1 (25 %) | 2 | 1 |"
     assert tool.main(["--cache", str(tmp_path / "nowhere")]) == 2
+
+
+# ---------------------------------------------------------------- tools/diagnose_drops.py
+
+def _diagnose_drops():
+    spec = importlib.util.spec_from_file_location("diagnose_drops", ROOT / "tools" / "diagnose_drops.py")
+    tool = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = tool  # dataclasses look their module up there
+    spec.loader.exec_module(tool)
+    return tool
+
+
+def test_grasp_end_labels():
+    tool = _diagnose_drops()
+    end = lambda held, closed, bin_index: tool.GraspEnd(held, closed, (0.0, 0.0, 0.9), bin_index, target=1)
+    assert tool.label(end(False, False, None)) == "never_held"
+    assert tool.label(end(True, True, 1)) == "slipped"  # closed gripper: lost, wherever it was
+    assert tool.label(end(True, False, 1)) == "opened_over_target"
+    assert tool.label(end(True, False, 0)) == "opened_over_other_bin"
+    assert tool.label(end(True, False, None)) == "opened_elsewhere"
+
+
+@pytest.mark.slow
+def test_grasp_tracer_sees_the_expert_open_over_the_target_bin():
+    from mindmap.evaluate import ExpertActor, run_episode
+    from mindmap.sim import get_task
+    from mindmap.variants import build_config
+    tool = _diagnose_drops()
+    cfg = build_config("mug_in_drawer", preset="smoke", overrides=["eval.max_steps=700"])
+    env = get_task("mug_in_drawer").make_env(cfg.task)
+    try:
+        tracer = tool.GraspTracer(ExpertActor(env), env, margin=0.0)
+        result = run_episode(env, tracer, 3, cfg)
+        end = tracer.result()
+    finally:
+        env.close()
+    assert result.success, result
+    assert tool.label(end) == "opened_over_target", end
+    assert 50 < end.held_steps < result.steps, end  # grasped for the carry only
+    assert tool.main(["--checkpoint", "x", "--episodes", "/nowhere.csv", "--out", "/tmp/x.md"]) == 2

@@ -1,0 +1,166 @@
+"""Where did the mug go? Replays failed mug_in_drawer episodes of an evaluation and says, for each,
+how the grasp ended: the failure reason `dropped_object` lumps a mug lost while the gripper stayed
+closed with one the policy let go of in the wrong place.
+
+    python tools/diagnose_drops.py --checkpoint runs/train/<dir> --episodes runs/eval/<dir>/episodes.csv \
+        --out results/demos100/drops-diffuser_actor.md
+
+Evaluation episodes are deterministic given (run seed, episode seed), so the replay is the same
+episode; its failure reason is compared with the one in the CSV and a mismatch is reported.
+Labels (`grasp_end`), from the last moment the mug stopped being grasped (robosuite's grasp check):
+  never_held       the mug moved but was never grasped (pushed or knocked)
+  slipped          the grasp ended while the commanded gripper was closed (lost in the carry)
+  opened_over_target / opened_over_other_bin / opened_elsewhere
+                   the policy opened the gripper; where the mug was then (x, y inside a bin's footprint
+                   grown by `--margin` metres), world frame
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import sys
+from collections import Counter
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from mindmap.atomic import atomic_write_text
+from mindmap.cli import entry_point
+from mindmap.config import ConfigError
+from mindmap.evaluate import checkpoint_config, read_episodes_csv, run_episode
+
+LABELS = ("never_held", "slipped", "opened_over_target", "opened_over_other_bin", "opened_elsewhere")
+
+
+@dataclass
+class GraspEnd:
+    """How the last grasp of the episode's mug ended. Positions are world metres."""
+    held: bool                      # the mug was grasped at some step
+    gripper_closed: bool            # commanded closedness at the step the grasp ended (> 0.5)
+    mug_xyz: tuple                  # mug centre when the grasp ended
+    bin_index: int | None           # bin whose footprint (grown by the margin) holds mug_xyz's x, y
+    target: int                     # the episode's target bin
+    held_steps: int = 0             # control steps on which the mug was grasped, over the whole episode
+
+
+def label(end: GraspEnd) -> str:
+    if not end.held:
+        return "never_held"
+    if end.gripper_closed:
+        return "slipped"
+    if end.bin_index is None:
+        return "opened_elsewhere"
+    return "opened_over_target" if end.bin_index == end.target else "opened_over_other_bin"
+
+
+class GraspTracer:
+    """Wraps an evaluation actor; after each control step it notes whether the mug is grasped, and keeps
+    the state at the last step on which a grasp ended."""
+
+    def __init__(self, actor, env, margin: float):
+        self.actor, self.env, self.margin = actor, env, margin
+
+    def reset(self, seed):
+        self.held = self.was_held = False
+        self.held_steps = 0
+        self.commanded_closed = False
+        self.end: GraspEnd | None = None
+        self.actor.reset(seed)
+
+    def choose_next(self):
+        keypose = self.actor.choose_next()
+        if keypose is not None:
+            self.commanded_closed = bool(keypose.closedness[0] > 0.5)
+        return keypose
+
+    def on_step(self, step):
+        self.actor.on_step(step)
+        held = self.env.is_grasping(self.env.mug)
+        if self.held and not held:
+            self.end = self._grasp_end()
+        self.held, self.was_held = held, self.was_held or held
+        self.held_steps += held
+
+    def _grasp_end(self) -> GraspEnd:
+        from mindmap.sim.arm.mug_in_drawer import BIN_INNER
+        xyz = self.env.mug_axis_pos()
+        inside = [i for i in (0, 1) if all(abs(xyz[k] - self.env.bin_centre(i)[k]) < BIN_INNER[k] + self.margin
+                                           for k in (0, 1))]
+        return GraspEnd(True, self.commanded_closed, tuple(np.round(xyz, 3)), inside[0] if inside else None,
+                        self.env.target)
+
+    def result(self) -> GraspEnd:
+        if self.end is not None:
+            return replace(self.end, held_steps=self.held_steps)
+        xyz = tuple(np.round(self.env.mug_axis_pos(), 3))
+        return GraspEnd(self.was_held, self.commanded_closed, xyz, None, self.env.target, self.held_steps)
+
+
+def diagnose(checkpoint: Path, episodes_csv: Path, reasons: set[str], margin: float,
+             overrides=(), limit: int | None = None) -> list[dict]:
+    """One row per replayed episode: seed, the CSV's and the replay's failure reason, the grasp_end label,
+    and for comparison the steps the scripted expert holds the mug on the same seed."""
+    from mindmap.evaluate import ExpertActor, _make_actor
+    cfg = checkpoint_config(checkpoint, list(overrides))
+    if cfg.task.name != "mug_in_drawer":
+        raise ConfigError(f"task {cfg.task.name!r}: diagnose_drops knows mug_in_drawer only")
+    picked = [r for r in read_episodes_csv(episodes_csv) if not r.success and r.failure_reason in reasons]
+    env, actor = _make_actor(cfg, "policy", checkpoint)
+    tracer, expert = GraspTracer(actor, env, margin), GraspTracer(ExpertActor(env), env, margin)
+    rows = []
+    try:
+        for logged in picked[:limit]:
+            replay = run_episode(env, tracer, logged.seed, cfg)
+            end = tracer.result()
+            run_episode(env, expert, logged.seed, replace(cfg, eval=replace(cfg.eval, max_steps=700)))
+            rows.append({"seed": logged.seed, "logged_reason": logged.failure_reason,
+                         "replayed_reason": replay.failure_reason or "success", "grasp_end": label(end),
+                         **{k: v for k, v in asdict(end).items() if k in ("mug_xyz", "bin_index", "target", "held_steps")},
+                         "expert_held_steps": expert.result().held_steps})
+            print(f"seed {logged.seed}: {logged.failure_reason} -> {rows[-1]['grasp_end']}", flush=True)
+    finally:
+        env.close()
+    return rows
+
+
+def markdown(rows: list[dict], title: str) -> str:
+    counts = Counter(r["grasp_end"] for r in rows)
+    mismatched = [r["seed"] for r in rows if r["logged_reason"] != r["replayed_reason"]]
+    lines = [f"# {title}", "", f"{len(rows)} episodes replayed; replay reason differs from the logged one in "
+             f"{len(mismatched)}" + (f" (seeds {mismatched})" if mismatched else ""), "",
+             "| grasp_end | episodes |", "|---|---|"]
+    lines += [f"| {k} | {counts.get(k, 0)} |" for k in LABELS]
+    for who, key in (("policy", "held_steps"), ("expert, same seeds", "expert_held_steps")):
+        held = sorted(r[key] for r in rows if r["grasp_end"] != "never_held")
+        if held:
+            lines += ["", f"control steps with the mug grasped, {who} (episodes the policy held it): "
+                          f"median {held[len(held) // 2]}, min {held[0]}, max {held[-1]}"]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else ["seed"], lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return "\n".join(lines + ["", "```csv", buffer.getvalue().rstrip(), "```", ""])
+
+
+@entry_point
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", type=Path, required=True, help="the evaluated training run directory")
+    parser.add_argument("--episodes", type=Path, required=True, help="that evaluation's episodes.csv")
+    parser.add_argument("--reasons", default="dropped_object", help="comma-separated failure reasons to replay")
+    parser.add_argument("--margin", type=float, default=0.03, help="metres added to each bin's half extents")
+    parser.add_argument("--limit", type=int, help="replay at most this many episodes")
+    parser.add_argument("--out", type=Path, required=True, help="markdown file to write")
+    args = parser.parse_args(argv)
+    if not args.episodes.is_file():
+        raise ConfigError(f"--episodes {args.episodes}: no such file")
+    rows = diagnose(args.checkpoint, args.episodes, set(args.reasons.split(",")), args.margin, limit=args.limit)
+    atomic_write_text(args.out, markdown(rows, f"How the grasp ended: {args.checkpoint.name}"))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

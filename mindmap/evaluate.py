@@ -207,6 +207,8 @@ def _make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None):
         return env, IdleActor(env)
     from mindmap.features.pca import PCA
     from mindmap.train import load_policy
+    from mindmap.reproducible import reproducible_torch
+    reproducible_torch(cfg.train.num_threads)  # the sweep's thread count: the CLI and replays rerun its episodes
     policy, _ = load_policy(checkpoint)
     pca_path = Path(checkpoint) / "pca.npz"
     return env, PolicyActor(env, cfg, policy, PCA.load(pca_path) if pca_path.is_file() else None)

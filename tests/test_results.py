@@ -308,12 +308,18 @@ def _diagnose_drops():
 
 def test_grasp_end_labels():
     tool = _diagnose_drops()
-    end = lambda held, closed, bin_index: tool.GraspEnd(held, closed, (0.0, 0.0, 0.9), bin_index, target=1)
+    end = lambda held, closed, bin_index, at_end=False: tool.GraspEnd(held, at_end, closed, (0.0, 0.0, 0.9),
+                                                                      bin_index, target=1)
     assert tool.label(end(False, False, None)) == "never_held"
+    assert tool.label(end(True, True, None, at_end=True)) == "held_at_end"
     assert tool.label(end(True, True, 1)) == "slipped"  # closed gripper: lost, wherever it was
     assert tool.label(end(True, False, 1)) == "opened_over_target"
     assert tool.label(end(True, False, 0)) == "opened_over_other_bin"
     assert tool.label(end(True, False, None)) == "opened_elsewhere"
+    rows = [{"seed": 1, "logged_reason": "dropped_object", "replayed_reason": "still_held", "grasp_end": "held_at_end",
+             "held_steps": 90, "expert_held_steps": 130}]
+    text = tool.markdown(rows, "t")
+    assert "0 ended with the logged failure reason" in text and "| still_held | 0 | 1 | 0 | 0 | 0 | 0 |" in text
 
 
 @pytest.mark.slow

@@ -5,10 +5,12 @@ closed with one the policy let go of in the wrong place.
     python tools/diagnose_drops.py --checkpoint runs/train/<dir> --episodes runs/eval/<dir>/episodes.csv \
         --out results/demos100/drops-diffuser_actor.md
 
-Evaluation episodes are deterministic given (run seed, episode seed), so the replay is the same
-episode; its failure reason is compared with the one in the CSV and a mismatch is reported.
+An evaluation episode is a function of (checkpoint, run seed, episode seed) under the same code
+(mindmap/reproducible.py), so the replay is the logged episode; runs evaluated before that switch
+(oneDNN on) can end differently on replay, which is why the table counts by the replayed reason.
 Labels (`grasp_end`), from the last moment the mug stopped being grasped (robosuite's grasp check):
   never_held       the mug moved but was never grasped (pushed or knocked)
+  held_at_end      still grasped when the episode ended
   slipped          the grasp ended while the commanded gripper was closed (lost in the carry)
   opened_over_target / opened_over_other_bin / opened_elsewhere
                    the policy opened the gripper; where the mug was then (x, y inside a bin's footprint
@@ -31,13 +33,14 @@ from mindmap.cli import entry_point
 from mindmap.config import ConfigError
 from mindmap.evaluate import checkpoint_config, read_episodes_csv, run_episode
 
-LABELS = ("never_held", "slipped", "opened_over_target", "opened_over_other_bin", "opened_elsewhere")
+LABELS = ("never_held", "held_at_end", "slipped", "opened_over_target", "opened_over_other_bin", "opened_elsewhere")
 
 
 @dataclass
 class GraspEnd:
     """How the last grasp of the episode's mug ended. Positions are world metres."""
     held: bool                      # the mug was grasped at some step
+    held_at_end: bool               # ... and still is at the last step
     gripper_closed: bool            # commanded closedness at the step the grasp ended (> 0.5)
     mug_xyz: tuple                  # mug centre when the grasp ended
     bin_index: int | None           # bin whose footprint (grown by the margin) holds mug_xyz's x, y
@@ -48,6 +51,8 @@ class GraspEnd:
 def label(end: GraspEnd) -> str:
     if not end.held:
         return "never_held"
+    if end.held_at_end:
+        return "held_at_end"
     if end.gripper_closed:
         return "slipped"
     if end.bin_index is None:
@@ -88,14 +93,14 @@ class GraspTracer:
         xyz = self.env.mug_axis_pos()
         inside = [i for i in (0, 1) if all(abs(xyz[k] - self.env.bin_centre(i)[k]) < BIN_INNER[k] + self.margin
                                            for k in (0, 1))]
-        return GraspEnd(True, self.commanded_closed, tuple(np.round(xyz, 3)), inside[0] if inside else None,
-                        self.env.target)
+        return GraspEnd(True, False, self.commanded_closed, tuple(np.round(xyz, 3)),
+                        inside[0] if inside else None, self.env.target)
 
     def result(self) -> GraspEnd:
-        if self.end is not None:
+        if self.end is not None and not self.held:
             return replace(self.end, held_steps=self.held_steps)
         xyz = tuple(np.round(self.env.mug_axis_pos(), 3))
-        return GraspEnd(self.was_held, self.commanded_closed, xyz, None, self.env.target, self.held_steps)
+        return GraspEnd(self.was_held, self.held, self.commanded_closed, xyz, None, self.env.target, self.held_steps)
 
 
 def diagnose(checkpoint: Path, episodes_csv: Path, reasons: set[str], margin: float,
@@ -126,12 +131,15 @@ def diagnose(checkpoint: Path, episodes_csv: Path, reasons: set[str], margin: fl
 
 
 def markdown(rows: list[dict], title: str) -> str:
-    counts = Counter(r["grasp_end"] for r in rows)
-    mismatched = [r["seed"] for r in rows if r["logged_reason"] != r["replayed_reason"]]
-    lines = [f"# {title}", "", f"{len(rows)} episodes replayed; replay reason differs from the logged one in "
-             f"{len(mismatched)}" + (f" (seeds {mismatched})" if mismatched else ""), "",
-             "| grasp_end | episodes |", "|---|---|"]
-    lines += [f"| {k} | {counts.get(k, 0)} |" for k in LABELS]
+    """Counts of grasp_end per replayed failure reason (a replay may end differently from the logged
+    episode when the run was evaluated by other code: see the docstring), then every row."""
+    reasons = sorted({r["replayed_reason"] for r in rows})
+    same = sum(r["logged_reason"] == r["replayed_reason"] for r in rows)
+    lines = [f"# {title}", "", f"{len(rows)} episodes replayed; {same} ended with the logged failure reason.", "",
+             "| replayed reason | " + " | ".join(LABELS) + " |", "|---" * (len(LABELS) + 1) + "|"]
+    for reason in reasons:
+        counts = Counter(r["grasp_end"] for r in rows if r["replayed_reason"] == reason)
+        lines.append(f"| {reason} | " + " | ".join(str(counts.get(k, 0)) for k in LABELS) + " |")
     for who, key in (("policy", "held_steps"), ("expert, same seeds", "expert_held_steps")):
         held = sorted(r[key] for r in rows if r["grasp_end"] != "never_held")
         if held:

@@ -67,9 +67,10 @@ def paper(cfg):  # the published hyperparameters (REFERENCE.md); for GPU users
 def cpu(cfg):  # real results on a 2-core machine within hours
     cfg = _set(cfg, "task", num_demos=20, image_size=128, record_every=2)
     cfg = _set(cfg, "features", input_size=126, dim=64)
-    cfg = _set(cfg, "reconstruction", num_vertices=512, sample_stride=2)
-    # ~0.3 s per training step on one core with 81 + 512 tokens (docs/readme/policy.md):
-    # 3000 steps ~ 15-20 min; one thread, because two threads on a shared 2-core box ran 5x slower
+    # 128 map tokens: 0.11 CPU-s per step (0.34 s at 512), 12,000 steps in ~23 CPU-min; on mug_in_drawer 6/50
+    # against 11/50 at 512 (Fisher p = 0.29), every mug that reached a bin in the right one (results/cpu_tokens)
+    cfg = _set(cfg, "reconstruction", num_vertices=128, sample_stride=2)
+    # one thread, because two threads on a shared 2-core box ran 5x slower
     cfg = _set(cfg, "model", embedding_dim=60, num_heads=4, num_history_layers=1,
                num_cross_layers=2, num_self_layers=2, num_branch_layers=1, fps_ratio=0.2)
     # DDPM, 25 of the 100 steps: with 100 "scaled_linear" steps alpha_bar(T) = 0.48, so sampling from pure noise

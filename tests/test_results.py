@@ -291,8 +291,8 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
                         EpisodeResult(2, False, 300, 12, 1.0, "not_picked"),
                         EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")], run / "episodes.csv")
     lines = tool.failure_table(tmp_path).splitlines()
-    assert lines[0] == "| task | variant | seed | demos | episodes | success | not_picked | wrong_target |"
-    assert lines[2] == "| mug_in_drawer | diffuser_actor | 2 | 2 | 4 | 1 (25 %) | 2 | 1 |"
+    assert lines[0] == "| task | variant | seed | demos | map tokens | episodes | success | not_picked | wrong_target |"
+    assert lines[2] == "| mug_in_drawer | diffuser_actor | 2 | 2 | - | 4 | 1 (25 %) | 2 | 1 |"
     assert tool.main(["--cache", str(tmp_path / "nowhere")]) == 2
 
 

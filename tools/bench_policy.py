@@ -19,7 +19,7 @@ from mindmap.train import build_policy, make_optimizer
 from mindmap.variants import build_config
 
 # token counts per preset: (rgbd tokens, reconstruction tokens, feature dim C)
-TOKENS = {"smoke": (16, 64, 8), "cpu": (81, 512, 64), "paper": (1024, 2048, 768)}
+TOKENS = {"smoke": (16, 64, 8), "cpu": (81, 128, 64), "paper": (1024, 2048, 768)}
 TASKS = {"arm": ("cube_stacking", 1, False), "humanoid": ("drill_in_box", 2, True)}
 
 

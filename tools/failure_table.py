@@ -3,8 +3,8 @@
     python tools/failure_table.py --cache runs [--out results/failures.md]
 
 Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the run's
-config.json. One row per run (task, variant, seed, demos): successes, then the count of each
-failure reason any run reported.
+config.json. One row per run (task, variant, seed, demos, map tokens: reconstruction.num_vertices, `-` for a
+policy that reads no map): successes, then the count of each failure reason any run reported.
 """
 from __future__ import annotations
 
@@ -22,13 +22,14 @@ def failure_table(cache: Path) -> str:
     for path in sorted(cache.glob("eval/*/episodes.csv")):
         cfg = load_config(path.parent)
         episodes = read_episodes_csv(path)
-        runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, len(episodes),
+        tokens = str(cfg.reconstruction.num_vertices) if "mesh" in cfg.model.inputs else "-"
+        runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, tokens, len(episodes),
                      sum(e.success for e in episodes), failure_counts(episodes)))
     columns = sorted({reason for *_, reasons in runs for reason in reasons})
-    lines = ["| task | variant | seed | demos | episodes | success | " + " | ".join(columns) + " |",
-             "|---|---|---|---|---|---|" + "---|" * len(columns)]
-    for task, variant, seed, demos, n, wins, reasons in sorted(runs, key=lambda r: r[:4]):
-        cells = [task, variant, str(seed), str(demos), str(n), f"{wins} ({100 * wins / max(n, 1):.0f} %)"]
+    lines = ["| task | variant | seed | demos | map tokens | episodes | success | " + " | ".join(columns) + " |",
+             "|---|---|---|---|---|---|---|" + "---|" * len(columns)]
+    for task, variant, seed, demos, tokens, n, wins, reasons in sorted(runs, key=lambda r: r[:5]):
+        cells = [task, variant, str(seed), str(demos), tokens, str(n), f"{wins} ({100 * wins / max(n, 1):.0f} %)"]
         lines.append("| " + " | ".join(cells + [str(reasons.get(c, 0)) for c in columns]) + " |")
     return "\n".join(lines) + "\n"
 

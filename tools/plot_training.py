@@ -35,12 +35,25 @@ def running_mean(x: np.ndarray, window: int) -> np.ndarray:
     return np.convolve(x, np.ones(window) / window, mode="valid")
 
 
+def warm_start_offset(run: Path) -> int:
+    """Iterations of the run this one was warm-started from (train.init_from), so a second stage is drawn
+    after its first; 0 for a run trained from scratch or whose parent is gone."""
+    from mindmap.config import load_config
+    parent = load_config(run).train.init_from
+    parent = Path(parent).parent if parent.endswith(".pt") else Path(parent)
+    return load_config(parent).train.iterations if parent.name and (parent / "config.json").is_file() else 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", type=Path, nargs="+", help="checkpoint directories (with log.csv)")
     parser.add_argument("--window", type=int, default=100, help="running-mean window in iterations")
+    parser.add_argument("--labels", nargs="+", help="one legend label per run (default: the run name)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
+    if args.labels and len(args.labels) != len(args.runs):
+        print(f"--labels: {len(args.labels)} given for {len(args.runs)} runs", file=sys.stderr)
+        return 2
     missing = [str(r) for r in args.runs if not (r / "log.csv").is_file()]
     if missing:
         print(f"no log.csv in: {', '.join(missing)}", file=sys.stderr)
@@ -48,15 +61,16 @@ def main(argv=None) -> int:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i, run in enumerate(args.runs):
         log = read_log(run / "log.csv")
+        log["iteration"] = log["iteration"] + warm_start_offset(run)
         it = log["iteration"][args.window - 1:] if len(log["iteration"]) >= args.window else log["iteration"][-1:]
-        label = run.name.rsplit("-", 1)[0]
+        label = args.labels[i] if args.labels else run.name.rsplit("-", 1)[0]
         ax.plot(it, running_mean(log["total"], args.window), color=f"C{i}", label=f"{label} train")
         ax.plot(it, POSITION_WEIGHT * running_mean(log["pos"], args.window), "--", color=f"C{i}", alpha=0.6,
                 label=f"{label} train, position term")
         val = ~np.isnan(log["val_total"])
         ax.plot(log["iteration"][val], log["val_total"][val], "o-", color=f"C{i}", ms=3, lw=1, label=f"{label} val")
-        rate = log["iteration"][-1] / max(log["elapsed_s"][-1], 1e-9)
-        print(f"{run.name}: {int(log['iteration'][-1])} iterations in {log['elapsed_s'][-1] / 60:.1f} min "
+        rate = len(log["elapsed_s"]) / max(log["elapsed_s"][-1], 1e-9)
+        print(f"{run.name}: {len(log['elapsed_s'])} iterations in {log['elapsed_s'][-1] / 60:.1f} min "
               f"({rate:.2f} it/s), final train {running_mean(log['total'], args.window)[-1]:.2f}, "
               f"best val {np.nanmin(log['val_total']) if val.any() else float('nan'):.2f}")
     ax.set_yscale("log"), ax.set_xlabel("iteration"), ax.set_ylabel("loss (log scale)")

@@ -206,8 +206,8 @@ def _make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None):
     if actor == "idle":
         return env, IdleActor(env)
     from mindmap.features.pca import PCA
-    from mindmap.train import load_policy
     from mindmap.reproducible import reproducible_torch
+    from mindmap.train import load_policy
     reproducible_torch(cfg.train.num_threads)  # the sweep's thread count: the CLI and replays rerun its episodes
     policy, _ = load_policy(checkpoint)
     pca_path = Path(checkpoint) / "pca.npz"

@@ -23,8 +23,8 @@ from torch.utils.data import default_collate
 
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, from_dict, load_config, save_config, stage_hash, to_dict
-from mindmap.reproducible import reproducible_torch
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
+from mindmap.reproducible import reproducible_torch
 
 LOG_FIELDS = ("iteration", "lr", "total", "pos", "rot", "closedness", "head_yaw", "val_total", "elapsed_s")
 

@@ -340,3 +340,20 @@ def test_grasp_tracer_sees_the_expert_open_over_the_target_bin():
     assert tool.label(end) == "opened_over_target", end
     assert 50 < end.held_steps < result.steps, end  # grasped for the carry only
     assert tool.main(["--checkpoint", "x", "--episodes", "/nowhere.csv", "--out", "/tmp/x.md"]) == 2
+
+
+def test_plot_training_draws_a_warm_started_stage_after_its_parent(tmp_path):
+    from dataclasses import replace
+    from mindmap.config import save_config
+    from mindmap.variants import build_config
+    spec = importlib.util.spec_from_file_location("plot_training", ROOT / "tools" / "plot_training.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    cfg = build_config("mug_in_drawer", preset="smoke")
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.mkdir(), second.mkdir()
+    save_config(replace(cfg, train=replace(cfg.train, iterations=3000)), first)
+    save_config(replace(cfg, train=replace(cfg.train, iterations=9000, init_from=str(first))), second)
+    assert tool.warm_start_offset(first) == 0
+    assert tool.warm_start_offset(second) == 3000
+    assert tool.main([str(first), "--labels", "a", "b", "--out", str(tmp_path / "x.png")]) == 2

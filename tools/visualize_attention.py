@@ -28,6 +28,7 @@ from mindmap.atomic import save_figure  # noqa: E402
 from mindmap.evaluate import PolicyActor, checkpoint_config, run_episode  # noqa: E402
 from mindmap.features.pca import PCA  # noqa: E402
 from mindmap.policy.model import token_streams  # noqa: E402
+from mindmap.reproducible import reproducible_torch  # noqa: E402
 from mindmap.sim import get_task  # noqa: E402
 from mindmap.train import load_policy  # noqa: E402
 
@@ -76,6 +77,7 @@ class DecisionRecorder(PolicyActor):
 
 def load_actor(checkpoint: Path, overrides=(), probe: bool = True):
     cfg = checkpoint_config(checkpoint, list(overrides))
+    reproducible_torch(cfg.train.num_threads)  # as evaluation: the logged episodes replay exactly
     env = get_task(cfg.task.name).make_env(cfg.task)
     policy, _ = load_policy(checkpoint)
     pca = PCA.load(checkpoint / "pca.npz") if (checkpoint / "pca.npz").is_file() else None

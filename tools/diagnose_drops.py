@@ -3,11 +3,12 @@ how the grasp ended: the failure reason `dropped_object` lumps a mug lost while 
 closed with one the policy let go of in the wrong place.
 
     python tools/diagnose_drops.py --checkpoint runs/train/<dir> --episodes runs/eval/<dir>/episodes.csv \
-        --out results/demos100/drops-diffuser_actor.md
+        --out results/drops/mug_in_drawer-diffuser_actor.md
 
-An evaluation episode is a function of (checkpoint, run seed, episode seed) under the same code
-(mindmap/reproducible.py), so the replay is the logged episode; runs evaluated before that switch
-(oneDNN on) can end differently on replay, which is why the table counts by the replayed reason.
+The replay runs in a fresh process with mindmap/reproducible.py's torch mode. It is the logged episode
+when that was evaluated the same way; runs evaluated with oneDNN on (before session 4), or inside the
+process that had just trained the policy, can end differently on replay (results/ANALYSIS.md), which is
+why the table counts by the replayed reason and says how many replays ended as logged.
 Labels (`grasp_end`), from the last moment the mug stopped being grasped (robosuite's grasp check):
   never_held       the mug moved but was never grasped (pushed or knocked)
   held_at_end      still grasped when the episode ended
@@ -122,7 +123,8 @@ def diagnose(checkpoint: Path, episodes_csv: Path, reasons: set[str], margin: fl
             run_episode(env, expert, logged.seed, replace(cfg, eval=replace(cfg.eval, max_steps=700)))
             rows.append({"seed": logged.seed, "logged_reason": logged.failure_reason,
                          "replayed_reason": replay.failure_reason or "success", "grasp_end": label(end),
-                         **{k: v for k, v in asdict(end).items() if k in ("mug_xyz", "bin_index", "target", "held_steps")},
+                         **{k: v for k, v in asdict(end).items()
+                            if k in ("mug_xyz", "bin_index", "target", "held_steps")},
                          "expert_held_steps": expert.result().held_steps})
             print(f"seed {logged.seed}: {logged.failure_reason} -> {rows[-1]['grasp_end']}", flush=True)
     finally:

@@ -5,8 +5,8 @@ checkpoint and episode seed gave a different closed-loop mug episode when the sc
 kept a list of arrays (31 against 29 decisions), and 9 of 33 replayed episodes ended differently.
 With it off, three differently-built scripts gave the same episodes; DINOv2 and a policy step are
 no slower (results/ANALYSIS.md, session 4). The thread count also changes float sums, so it is fixed.
-Not yet enough: an evaluation inside the process that has just trained the policy still differs from
-a fresh process's (results/ANALYSIS.md).
+Not yet enough: processes that hold different data can still produce different episodes (an evaluation
+inside the sweep against a fresh one; results/ANALYSIS.md, session 4).
 """
 from __future__ import annotations
 

@@ -77,7 +77,7 @@ class DecisionRecorder(PolicyActor):
 
 def load_actor(checkpoint: Path, overrides=(), probe: bool = True):
     cfg = checkpoint_config(checkpoint, list(overrides))
-    reproducible_torch(cfg.train.num_threads)  # as evaluation: the logged episodes replay exactly
+    reproducible_torch(cfg.train.num_threads)  # the same torch mode as evaluation
     env = get_task(cfg.task.name).make_env(cfg.task)
     policy, _ = load_policy(checkpoint)
     pca = PCA.load(checkpoint / "pca.npz") if (checkpoint / "pca.npz").is_file() else None

@@ -183,7 +183,7 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     done = {r.seed: r for r in read_episodes_csv(out_csv)} if resume and out_csv and Path(out_csv).is_file() else {}
     todo = [seed for seed in seeds if seed not in done]
     if todo:
-        env, agent = _make_actor(cfg, actor, checkpoint)
+        env, agent = make_actor(cfg, actor, checkpoint)
         try:
             for seed in tqdm(todo, desc=f"eval {cfg.task.name} {actor}", disable=not progress):
                 done[seed] = run_episode(env, agent, seed, cfg)
@@ -197,7 +197,9 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     return results
 
 
-def _make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None):
+def make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None, policy_actor=None):
+    """(env, actor) for `actor` in policy / expert / idle. A policy actor is `policy_actor` (a PolicyActor
+    subclass, e.g. a recorder in tools/) or PolicyActor, with the checkpoint's policy and PCA."""
     if actor not in ("policy", "expert", "idle"):
         raise ConfigError(f"actor {actor!r}: expected policy, expert or idle")
     env = get_task(cfg.task.name).make_env(cfg.task)
@@ -211,7 +213,7 @@ def _make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None):
     reproducible_torch(cfg.train.num_threads)  # the sweep's thread count: the CLI and replays rerun its episodes
     policy, _ = load_policy(checkpoint)
     pca_path = Path(checkpoint) / "pca.npz"
-    return env, PolicyActor(env, cfg, policy, PCA.load(pca_path) if pca_path.is_file() else None)
+    return env, (policy_actor or PolicyActor)(env, cfg, policy, PCA.load(pca_path) if pca_path.is_file() else None)
 
 
 FIELDS = list(EpisodeResult.__annotations__)

@@ -32,7 +32,7 @@ import numpy as np
 from mindmap.atomic import atomic_write_text
 from mindmap.cli import entry_point
 from mindmap.config import ConfigError
-from mindmap.evaluate import checkpoint_config, read_episodes_csv, run_episode
+from mindmap.evaluate import ExpertActor, checkpoint_config, make_actor, read_episodes_csv, run_episode
 
 LABELS = ("never_held", "held_at_end", "slipped", "opened_over_target", "opened_over_other_bin", "opened_elsewhere")
 
@@ -105,15 +105,14 @@ class GraspTracer:
 
 
 def diagnose(checkpoint: Path, episodes_csv: Path, reasons: set[str], margin: float,
-             overrides=(), limit: int | None = None) -> list[dict]:
+             limit: int | None = None) -> list[dict]:
     """One row per replayed episode: seed, the CSV's and the replay's failure reason, the grasp_end label,
     and for comparison the steps the scripted expert holds the mug on the same seed."""
-    from mindmap.evaluate import ExpertActor, _make_actor
-    cfg = checkpoint_config(checkpoint, list(overrides))
+    cfg = checkpoint_config(checkpoint, [])
     if cfg.task.name != "mug_in_drawer":
         raise ConfigError(f"task {cfg.task.name!r}: diagnose_drops knows mug_in_drawer only")
     picked = [r for r in read_episodes_csv(episodes_csv) if not r.success and r.failure_reason in reasons]
-    env, actor = _make_actor(cfg, "policy", checkpoint)
+    env, actor = make_actor(cfg, "policy", checkpoint)
     tracer, expert = GraspTracer(actor, env, margin), GraspTracer(ExpertActor(env), env, margin)
     rows = []
     try:

@@ -25,12 +25,8 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from mindmap.atomic import save_figure  # noqa: E402
-from mindmap.evaluate import PolicyActor, checkpoint_config, run_episode  # noqa: E402
-from mindmap.features.pca import PCA  # noqa: E402
+from mindmap.evaluate import PolicyActor, checkpoint_config, make_actor, run_episode  # noqa: E402
 from mindmap.policy.model import token_streams  # noqa: E402
-from mindmap.reproducible import reproducible_torch  # noqa: E402
-from mindmap.sim import get_task  # noqa: E402
-from mindmap.train import load_policy  # noqa: E402
 
 
 class AttentionProbe:
@@ -77,12 +73,10 @@ class DecisionRecorder(PolicyActor):
 
 def load_actor(checkpoint: Path, overrides=(), probe: bool = True):
     cfg = checkpoint_config(checkpoint, list(overrides))
-    reproducible_torch(cfg.train.num_threads)  # the same torch mode as evaluation
-    env = get_task(cfg.task.name).make_env(cfg.task)
-    policy, _ = load_policy(checkpoint)
-    pca = PCA.load(checkpoint / "pca.npz") if (checkpoint / "pca.npz").is_file() else None
-    attention = AttentionProbe(policy.model.cross_layers[0].attn) if probe else None
-    return cfg, env, DecisionRecorder(env, cfg, policy, pca, probe=attention)
+    env, actor = make_actor(cfg, "policy", checkpoint, policy_actor=DecisionRecorder)  # as evaluation builds it
+    if probe:
+        actor.probe = AttentionProbe(actor.policy.model.cross_layers[0].attn)
+    return cfg, env, actor
 
 
 def context_points(cfg, batch: dict):

@@ -208,9 +208,9 @@ def make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None, polic
     if actor == "idle":
         return env, IdleActor(env)
     from mindmap.features.pca import PCA
-    from mindmap.reproducible import reproducible_torch
+    from mindmap.reproducible import reproducible_numerics
     from mindmap.train import load_policy
-    reproducible_torch(cfg.train.num_threads)  # the sweep's thread count: the CLI and replays rerun its episodes
+    reproducible_numerics(cfg.train.num_threads)  # the sweep's thread count: the CLI and replays rerun its episodes
     policy, _ = load_policy(checkpoint)
     pca_path = Path(checkpoint) / "pca.npz"
     return env, (policy_actor or PolicyActor)(env, cfg, policy, PCA.load(pca_path) if pca_path.is_file() else None)

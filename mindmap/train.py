@@ -24,7 +24,7 @@ from torch.utils.data import default_collate
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, from_dict, load_config, save_config, stage_hash, to_dict
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
-from mindmap.reproducible import reproducible_torch
+from mindmap.reproducible import reproducible_numerics
 
 LOG_FIELDS = ("iteration", "lr", "total", "pos", "rot", "closedness", "head_yaw", "val_total", "elapsed_s")
 
@@ -120,7 +120,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    reproducible_torch(cfg.train.num_threads)
+    reproducible_numerics(cfg.train.num_threads)
     torch.manual_seed(cfg.seed)
     policy = build_policy(cfg, feature_dim, num_eef, has_head, workspace)
     optimizer, scheduler = make_optimizer(policy, cfg)

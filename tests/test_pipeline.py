@@ -142,5 +142,7 @@ def test_policy_episodes_do_not_depend_on_the_episodes_before_them(cache):
     alone = evaluate(later, "policy", checkpoint, episodes=1, progress=False)
     strip = lambda r: (r.seed, r.success, r.steps, r.decisions, r.failure_reason)  # noqa: E731
     assert strip(alone[0]) == strip(both[1])
-    import torch  # the switch that makes real-size episodes independent of the heap (mindmap/reproducible.py)
+    import torch  # the switches that make real-size episodes independent of heap and import order
+    from threadpoolctl import threadpool_info
     assert not torch.backends.mkldnn.enabled and torch.get_num_threads() == cfg.train.num_threads
+    assert {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"} == {1}

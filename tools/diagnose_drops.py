@@ -5,7 +5,7 @@ closed with one the policy let go of in the wrong place.
     python tools/diagnose_drops.py --checkpoint runs/train/<dir> --episodes runs/eval/<dir>/episodes.csv \
         --out results/drops/mug_in_drawer-diffuser_actor.md
 
-The replay runs in a fresh process with mindmap/reproducible.py's torch mode. It is the logged episode
+The replay runs in a fresh process with mindmap/reproducible.py's numerics. It is the logged episode
 when that was evaluated the same way; runs evaluated with oneDNN on (before session 4), or inside the
 process that had just trained the policy, can end differently on replay (results/ANALYSIS.md), which is
 why the table counts by the replayed reason and says how many replays ended as logged.

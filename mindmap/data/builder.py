@@ -28,7 +28,7 @@ from mindmap.config import ExperimentConfig, save_config
 from mindmap.data.demo_file import list_episodes, read_episode
 from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays
 from mindmap.features.pca import PCA, fit as fit_pca
-from mindmap.reproducible import reproducible_torch
+from mindmap.reproducible import reproducible_numerics
 from mindmap.sim import get_task
 
 FLOAT16_KEYS = ("rgbd_xyz", "rgbd_feat", "mesh_xyz", "mesh_feat", "ext_xyz", "ext_feat")
@@ -128,7 +128,7 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
     partial = out_dir.with_name(out_dir.name + ".partial")
     partial.mkdir(parents=True, exist_ok=True)
     save_config(cfg, partial)
-    reproducible_torch()  # DINOv2 features independent of the heap layout (threads left as they are: speed)
+    reproducible_numerics()  # features and their PCA independent of heap and import order (torch threads: as set)
     spec = get_task(cfg.task.name)
     demo_paths = list_episodes(demo_dir)
     if not demo_paths:

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from mindmap.config import ExperimentConfig, from_json, save_config, stage_hash
-from mindmap.atomic import atomic_write_text
+from mindmap.atomic import atomic_write_text, exclusive_lock
 
 DONE = "DONE.json"  # a stage directory is finished when this file exists
 
@@ -25,21 +25,34 @@ def stage_dir(cfg: ExperimentConfig, root: Path, stage: str) -> Path:
     return Path(root) / stage / f"{name}-{stage_hash(cfg, stage)}"
 
 
+def stage_lock(out: Path):
+    """Exclusive lock on `<cache>/locks/<stage>-<name>.lock`: variants of a task share its demos and dataset,
+    so runs in parallel (--jobs, two sweeps) would otherwise build the same directory at once; the second
+    one waits, then finds it finished. Kept out of the stage folders, which tools list."""
+    locks = out.parent.parent / "locks"
+    locks.mkdir(parents=True, exist_ok=True)
+    return exclusive_lock(locks / f"{out.parent.name}-{out.name}.lock")
+
+
 def demos_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:
     from mindmap.demos import generate_demos
     out = stage_dir(cfg, root, "demos")
-    if not (out / DONE).is_file():
-        out.mkdir(parents=True, exist_ok=True)
-        save_config(cfg, out)
-        start = time.perf_counter()
-        generate_demos(cfg, out, progress=progress)  # resumable on its own: finished episodes are kept
-        _write_json(out / DONE, {"wall_s": time.perf_counter() - start})
+    with stage_lock(out):
+        if not (out / DONE).is_file():
+            out.mkdir(parents=True, exist_ok=True)
+            save_config(cfg, out)
+            start = time.perf_counter()
+            generate_demos(cfg, out, progress=progress)  # resumable on its own: finished episodes are kept
+            _write_json(out / DONE, {"wall_s": time.perf_counter() - start})
     return out
 
 
 def dataset_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:
     from mindmap.data.builder import build_dataset
-    return build_dataset(cfg, demos_stage(cfg, root, progress), stage_dir(cfg, root, "dataset"), progress)
+    demos = demos_stage(cfg, root, progress)
+    out = stage_dir(cfg, root, "dataset")
+    with stage_lock(out):
+        return build_dataset(cfg, demos, out, progress)
 
 
 def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:

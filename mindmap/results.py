@@ -22,7 +22,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mindmap.atomic import atomic_write_text, save_figure
+from mindmap.atomic import atomic_write_text, exclusive_lock, save_figure
 
 COLUMNS = ("task", "variant", "seed", "episodes", "successes", "success_rate", "train_time_s",
            "eval_time_s", "config_hash", "git_commit", "status", "error")
@@ -162,9 +162,10 @@ def read_runs(csv_path: str | Path) -> list[dict]:
     return rows
 
 
-def finished_keys(csv_path: str | Path) -> set[RunKey]:
-    """(task, variant, seed) of every status-ok row: a resumed sweep skips these and retries failed ones."""
-    return {run_key(r) for r in read_runs(csv_path) if r["status"] == "ok"}
+def finished_keys(csv_path: str | Path) -> dict[RunKey, str]:
+    """{(task, variant, seed): config hash} of every status-ok row: a resumed sweep skips these and retries
+    failed ones."""
+    return {run_key(r): r["config_hash"] for r in read_runs(csv_path) if r["status"] == "ok"}
 
 
 def append_run(csv_path: str | Path, row: dict) -> dict:
@@ -202,28 +203,10 @@ def _csv_text(rows: list[dict]) -> str:
     return buffer.getvalue()
 
 
-@contextlib.contextmanager
 def _locked(path: Path):
-    """Exclusive advisory lock on `.<csv>.lock` so concurrent writers never drop each other's rows.
-
-    The sweep driver is normally the only writer; where locking is unsupported (Windows, some
-    NFS mounts) this degrades to no lock rather than failing the sweep. Yields whether it is held.
-    """
-    try:
-        import fcntl
-    except ImportError:
-        yield False
-        return
-    with open(path.with_name(f".{path.name}.lock"), "a") as lock:
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-        except OSError:
-            yield False
-            return
-        try:
-            yield True
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+    """Exclusive lock on `.<csv>.lock` so concurrent writers never drop each other's rows (the sweep
+    driver is normally the only writer)."""
+    return exclusive_lock(path.with_name(f".{path.name}.lock"))
 
 
 # ---------------------------------------------------------------- statistics

@@ -89,6 +89,17 @@ def main(argv: list[str] | None = None) -> int:
     return execute(sweep, configs, args)
 
 
+def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Path) -> None:
+    """A finished row counts only for the config that made it: after a preset or --set change, skipping it
+    would put another config's number in the table (rows without a hash cannot be checked)."""
+    for cfg in configs:
+        made_with = done.get((cfg.task.name, cfg.variant, cfg.seed))
+        if made_with and made_with != stage_hash(cfg, "eval"):
+            raise ConfigError(f"{csv_path} already has {cfg.task.name} {cfg.variant} seed={cfg.seed} from another "
+                              f"config (hash {made_with}, this one {stage_hash(cfg, 'eval')}): pass --out for a new "
+                              "results directory, or remove that row to rerun it here")
+
+
 def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespace) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
     from mindmap.launchers import make_launcher
@@ -99,9 +110,10 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
     sweep_name = sweep["name"]
     variants, tasks = _unique([c.variant for c in configs]), _unique([c.task.name for c in configs])
     out = args.out or default_out_dir(sweep_name, args.preset)
-    out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "runs.csv"
     done = results.finished_keys(csv_path)
+    check_same_configs(configs, done, csv_path)
+    out.mkdir(parents=True, exist_ok=True)
     todo = [c for c in configs if (c.task.name, c.variant, c.seed) not in done]
     print(f"{sweep_name}: {len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do")
     by_json = {to_json(c): c for c in todo}

@@ -146,3 +146,23 @@ def test_policy_episodes_do_not_depend_on_the_episodes_before_them(cache):
     from threadpoolctl import threadpool_info
     assert not torch.backends.mkldnn.enabled and torch.get_num_threads() == cfg.train.num_threads
     assert {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"} == {1}
+
+
+def test_parallel_runs_of_one_task_build_its_shared_demos_once(tmp_path, monkeypatch):
+    """Two variants in parallel (--jobs 2) need the same demos: the second waits for the first, then reuses."""
+    import threading
+    import mindmap.demos
+    calls = []
+
+    def slow_generate(cfg, out, progress=True):
+        calls.append(out)
+        time.sleep(0.3)  # long enough for the other thread to arrive before DONE.json exists
+
+    monkeypatch.setattr(mindmap.demos, "generate_demos", slow_generate)
+    cfg = build_config("cube_stacking", preset="smoke")
+    threads = [threading.Thread(target=pipeline.demos_stage, args=(cfg, tmp_path, False)) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(calls) == 1 and (calls[0] / pipeline.DONE).is_file()  # without the lock: 2

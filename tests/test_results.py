@@ -61,7 +61,7 @@ def test_finished_keys_skip_ok_and_failed_rows_are_replaced(tmp_path):
     rows = read_runs(path)
     assert len(rows) == 5 and ("mug_in_drawer", "recon_only", 0) in finished_keys(path)
     assert [r["successes"] for r in rows if r["variant"] == "recon_only" and r["task"] == "mug_in_drawer"] == [7]
-    assert finished_keys(tmp_path / "absent.csv") == set() and read_runs(tmp_path / "absent.csv") == []
+    assert finished_keys(tmp_path / "absent.csv") == {} and read_runs(tmp_path / "absent.csv") == []
 
 
 @pytest.mark.parametrize("change, message", [

@@ -54,3 +54,22 @@ def test_protocol_script_usage_error_exits_2():
     script = Path(__file__).resolve().parent.parent / "experiments" / "protocol.sh"
     done = subprocess.run(["bash", str(script), "paper", "mug_in_drawer"], capture_output=True, text=True)
     assert done.returncode == 2 and "usage:" in done.stderr
+
+
+def test_a_finished_row_from_another_config_is_an_error_not_a_skip(tmp_path, capsys):
+    """After a preset or --set change, skipping the old row would table another config's number."""
+    from mindmap.config import stage_hash
+    from mindmap.results import append_run, run_row
+    from mindmap.variants import build_config
+    csv_path = tmp_path / "runs.csv"
+    run = ["ablations", "--preset", "smoke", "--tasks", "cube_stacking", "--variants", "mindmap", "--seeds", "0",
+           "--out", str(tmp_path)]
+    times = {"train_time_s": 1.0, "eval_time_s": 1.0}
+    append_run(csv_path, run_row("cube_stacking", "mindmap", 0, episodes=2, successes=1, config_hash="0123456789ab",
+                                 **times))
+    before = csv_path.read_text()
+    assert main(run) == 2
+    assert "another config (hash 0123456789ab" in capsys.readouterr().err and csv_path.read_text() == before
+    same = stage_hash(build_config("cube_stacking", "mindmap", 0, preset="smoke"), "eval")
+    append_run(csv_path, run_row("cube_stacking", "mindmap", 0, episodes=2, successes=1, config_hash=same, **times))
+    assert main(run) == 0 and "1 already finished, 0 to do" in capsys.readouterr().out

@@ -65,10 +65,11 @@ def paper(cfg):  # the published hyperparameters (REFERENCE.md); for GPU users
 
 @preset("cpu")
 def cpu(cfg):  # real results on a 2-core machine within hours
-    cfg = _set(cfg, "task", num_demos=20, image_size=128, record_every=2)
+    # 100 demos, as the paper: on mug_in_drawer mindmap 23/50 against 11/50 with 20, diffuser_actor 0/50 (results/demos100)
+    cfg = _set(cfg, "task", num_demos=100, image_size=128, record_every=2)
     cfg = _set(cfg, "features", input_size=126, dim=64)
-    # 128 map tokens: 0.11 CPU-s per step (0.34 s at 512), 12,000 steps in ~23 CPU-min; on mug_in_drawer 6/50
-    # against 11/50 at 512 (Fisher p = 0.29), every mug that reached a bin in the right one (results/cpu_tokens)
+    # 128 map tokens: 0.11 CPU-s per step (0.34 s at 512); on mug_in_drawer with 100 demos 23/50 as at 512, the
+    # 9000-iteration stage in 28 min instead of 62 (results/paper, results/demos100; 20 demos: results/cpu_tokens)
     cfg = _set(cfg, "reconstruction", num_vertices=128, sample_stride=2)
     # one thread, because two threads on a shared 2-core box ran 5x slower
     cfg = _set(cfg, "model", embedding_dim=60, num_heads=4, num_history_layers=1,

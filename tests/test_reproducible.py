@@ -1,5 +1,4 @@
 """mindmap/reproducible.py: the same numbers however the process was started."""
-import hashlib
 import json
 import os
 import subprocess
@@ -7,10 +6,10 @@ import sys
 
 import pytest
 
-# numpy imported before mindmap reads OMP_NUM_THREADS before mindmap sets it to 1: OpenBLAS then starts
-# with one thread per core, and its float32 matmul sums in another order (the PCA of every feature)
+# numpy imported before mindmap starts OpenBLAS before mindmap has set OMP_NUM_THREADS=1: one thread per
+# core, and a float32 matmul (the PCA of every feature) then sums in another order
 SCRIPT = """
-import json, sys
+import hashlib, json, sys
 if sys.argv[1] == "numpy_first":
     import numpy
 import mindmap
@@ -22,7 +21,7 @@ if sys.argv[2] == "fixed":
 a = np.random.default_rng(1).standard_normal((512, 384)).astype(np.float32)
 b = np.random.default_rng(2).standard_normal((384, 64)).astype(np.float32)
 blas = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
-print(json.dumps({"product": (a @ b).tobytes().hex(), "blas_threads": blas}))
+print(json.dumps({"product": hashlib.sha256((a @ b).tobytes()).hexdigest(), "blas_threads": blas}))
 """
 
 
@@ -30,9 +29,7 @@ def _run(order: str, mode: str) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}  # as a fresh shell has it
     done = subprocess.run([sys.executable, "-c", SCRIPT, order, mode], capture_output=True, text=True,
                           check=True, env=env)
-    out = json.loads(done.stdout.strip().splitlines()[-1])
-    out["product"] = hashlib.sha256(out["product"].encode()).hexdigest()
-    return out
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def test_numpy_blas_is_pinned_to_one_thread_whatever_the_import_order():
@@ -41,7 +38,10 @@ def test_numpy_blas_is_pinned_to_one_thread_whatever_the_import_order():
     assert first["product"] == last["product"]
 
 
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: OpenBLAS starts with one thread anyway")
+CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+@pytest.mark.skipif(CORES < 2, reason="one core: OpenBLAS starts with one thread anyway")
 def test_without_the_pin_import_order_changes_the_blas_thread_count():
     """The cause the pin removes (why the CLI and a script importing numpy first ran different episodes)."""
     first, last = _run("numpy_first", "unfixed"), _run("mindmap_first", "unfixed")

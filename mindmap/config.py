@@ -56,6 +56,7 @@ class FeaturesConfig:
 class ModelConfig:
     inputs: Literal["rgbd", "mesh", "rgbd_and_mesh"] = "rgbd_and_mesh"
     external_camera: bool = False     # privileged_camera: add the external camera's RGB-D tokens
+    external_without_robot: bool = False  # drop external tokens whose cell shows the robot (no arm shortcut)
     embedding_dim: int = 120
     num_heads: int = 8
     history: int = 3                  # K past keyposes as proprioception
@@ -127,12 +128,15 @@ TASK_VERSIONS: dict[str, int] = {"drill_in_box": 2,    # 2: the drill is release
 STAGE_DEPENDENCIES = {
     "demos": ("task",),
     "dataset": ("task", "reconstruction", "features", "model.history", "model.external_camera",
-                "train.val_fraction"),  # history length is stored; the PCA is fit on the training split
+                "model.external_without_robot", "train.val_fraction"),  # history length is stored; the PCA is fit on the training split
     "train": ("task", "reconstruction", "features", "model", "diffusion.train_steps", "diffusion.position_schedule",
               "diffusion.rotation_schedule", "train", "seed"),  # the sampler only matters at evaluation
     "eval": ("task", "reconstruction", "features", "model", "diffusion", "train", "eval", "seed"),
 }
 
+# Fields added after runs were cached and published, with their defaults: a config that keeps the default
+# hashes as before the field existed, so caches and runs.csv rows stay valid (add new fields here).
+LATER_FIELDS = {"model.external_without_robot": False}
 
 # ---------------------------------------------------------------- overrides
 
@@ -259,9 +263,15 @@ def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12) -> str:
     if stage not in STAGE_DEPENDENCIES:
         raise ConfigError(f"unknown stage {stage!r}; expected one of {', '.join(STAGE_DEPENDENCIES)}")
     data = to_dict(cfg)
+    for key, default in LATER_FIELDS.items():  # at their default, fields added later leave old hashes as they were
+        section, name = key.split(".")
+        if data[section][name] == default:
+            del data[section][name]
     payload = {}
     for part in STAGE_DEPENDENCIES[stage]:  # a whole section, a top-level field, or section.field
         section, _, name = part.partition(".")
+        if name and name not in data[section]:
+            continue
         payload[part] = data[section][name] if name else data[section]
     if any(part.startswith("reconstruction") for part in STAGE_DEPENDENCIES[stage]):
         payload["reconstruction_version"] = RECONSTRUCTION_VERSION

@@ -115,8 +115,8 @@ class PolicyActor:
             streams["mesh"] = self.tokens.mesh_tokens(self.rng)
         if "ext" in self.streams:
             ext = self.env.render_external()
-            streams["ext"] = self.tokens.camera_tokens(ext.depth, ext.intrinsics, ext.cam_to_world,
-                                                       self.tokens.features(ext.rgb[None])[0])
+            streams["ext"] = self.tokens.external_tokens(ext.depth, ext.intrinsics, ext.cam_to_world,
+                                                         self.tokens.features(ext.rgb[None])[0], ext.robot_mask)
         batch = {}
         for name, (xyz, feat, mask) in streams.items():
             batch.update({f"{name}_xyz": xyz, f"{name}_feat": feat, f"{name}_mask": mask})

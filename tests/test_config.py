@@ -81,3 +81,17 @@ def test_task_version_remakes_only_that_tasks_caches(monkeypatch):
     monkeypatch.setitem(config.TASK_VERSIONS, "cube_stacking", 3)
     assert all(a != b for a, b in zip([stage_hash(cube, s) for s in stages], unversioned))
     assert [stage_hash(mug, s) for s in stages] == mug_hashes
+
+
+def test_a_later_field_at_its_default_leaves_every_stage_hash_as_before():
+    """Caches and runs.csv rows made before the field existed stay valid; a non-default value is a new run."""
+    from dataclasses import replace
+    from mindmap.config import LATER_FIELDS, STAGE_DEPENDENCIES, stage_hash
+    from mindmap.variants import build_config
+    cfg = build_config("mug_in_drawer", "privileged_camera", preset="cpu")
+    for key in LATER_FIELDS:
+        section, name = key.split(".")
+        changed = replace(cfg, **{section: replace(getattr(cfg, section), **{name: not LATER_FIELDS[key]})})
+        for stage, parts in STAGE_DEPENDENCIES.items():
+            depends = any(p == key or p == section for p in parts)
+            assert (stage_hash(changed, stage) != stage_hash(cfg, stage)) == depends, (key, stage)

@@ -152,3 +152,26 @@ def test_external_camera_tokens_and_pca(demos, tmp_path):
     out = build_dataset(pca_cfg, demos, tmp_path / "ds_pca", progress=False)
     assert (out / "pca.npz").is_file() and load_meta(out)["feature_dim"] == 4
     assert KeyposeDataset(out, "all")[0]["mesh_feat"].shape == (256, 4)
+
+
+def test_robot_cells_follow_the_token_order():
+    from mindmap.data.tokens import robot_cells
+    mask = np.zeros((128, 128), bool)
+    mask[0, 0] = mask[64, 20] = mask[127, 127] = True  # 128 / 9 = 14.2 pixels per cell
+    assert np.flatnonzero(robot_cells(mask, 9, 9)).tolist() == [0, 4 * 9 + 1, 80]
+
+
+def test_external_tokens_without_the_robot(tmp_path):
+    """model.external_without_robot masks exactly the external tokens whose cell shows the robot."""
+    from mindmap.data.tokens import robot_cells
+    ep = synthetic_episode(0)
+    external = replace(ep.external, robot_mask=ep.external.cue_mask)  # the red box plays the robot
+    write_episode(tmp_path / "demos" / episode_filename(0), replace(ep, external=external))
+    masks = {}
+    for flag in (False, True):
+        cfg = replace(config(), model=replace(config().model, external_camera=True, external_without_robot=flag))
+        data = KeyposeDataset(build_dataset(cfg, tmp_path / "demos", tmp_path / f"ds{flag}", progress=False), "all")
+        masks[flag] = data.arrays["ext_mask"]
+    robot = np.stack([robot_cells(ep.ego.cue_mask[int(t)], 4, 4) for t in data.arrays["frame"]])
+    assert (masks[False] & robot).any()  # the box is in view and valid without the flag
+    assert not (masks[True] & robot).any() and np.array_equal(masks[True], masks[False] & ~robot)

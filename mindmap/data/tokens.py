@@ -41,6 +41,15 @@ def backproject_feature_pixels(depth: np.ndarray, features: np.ndarray, intrinsi
     return xyz, feat, valid
 
 
+def robot_cells(robot_mask: np.ndarray, h: int, w: int) -> np.ndarray:
+    """(h*w,) bool, row-major like the tokens: feature cell (i, j) of an (H, W) image shows any robot pixel."""
+    height, width = robot_mask.shape
+    rows, cols = np.linspace(0, height, h + 1).astype(int), np.linspace(0, width, w + 1).astype(int)
+    hit = np.logical_or.reduceat(np.logical_or.reduceat(np.asarray(robot_mask, bool), rows[:-1], axis=0),
+                                 cols[:-1], axis=1)
+    return hit.reshape(-1)
+
+
 def keypose_arrays(pos, quat, closedness, head_yaw) -> dict:
     """Keypose arrays (..., E, 3/4), (..., E), (...) -> dict with pos, rot6d, closedness, head_yaw float32."""
     rot6d = quat_to_rot6d(torch.as_tensor(np.asarray(quat), dtype=torch.float64)).numpy()
@@ -87,6 +96,13 @@ class TokenBuilder:
     def camera_tokens(self, depth, intrinsics, cam_to_world, features) -> tuple:
         rc = self.cfg.reconstruction
         return backproject_feature_pixels(depth, features, intrinsics, cam_to_world, rc.depth_min, rc.depth_max)
+
+    def external_tokens(self, depth, intrinsics, cam_to_world, features, robot_mask) -> tuple:
+        """The external camera's tokens; with model.external_without_robot those on the robot are masked out."""
+        xyz, feat, mask = self.camera_tokens(depth, intrinsics, cam_to_world, features)
+        if self.cfg.model.external_without_robot:
+            mask = mask & ~robot_cells(robot_mask, *features.shape[:2])
+        return xyz, feat, mask
 
     def mesh_tokens(self, rng: np.random.Generator) -> tuple:
         verts, feats = self.recon.featurized_vertices()

@@ -13,15 +13,9 @@ import torch
 
 from mindmap.data.dataset import KeyposeDataset
 from mindmap.data.demo_file import read_episode
+from mindmap.data.tokens import robot_cells
 from mindmap.reproducible import reproducible_numerics
 from mindmap.train import load_policy
-
-
-def robot_tokens(mask: np.ndarray, h: int, w: int) -> np.ndarray:
-    """(h*w,) bool: a feature pixel is 'robot' if any image pixel of its cell is (the patch sees it)."""
-    H, W = mask.shape
-    rows, cols = np.linspace(0, H, h + 1).astype(int), np.linspace(0, W, w + 1).astype(int)
-    return np.array([mask[rows[i]:rows[i + 1], cols[j]:cols[j + 1]].any() for i in range(h) for j in range(w)])
 
 
 def main(checkpoint: Path, dataset: Path, demos: Path, samples: int = 96) -> None:
@@ -38,7 +32,7 @@ def main(checkpoint: Path, dataset: Path, demos: Path, samples: int = 96) -> Non
     n = batch["ext_mask"].shape[1]
     h = w = int(round(n ** 0.5))
     episodes = {s: read_episode(demos / f"episode_{s:07d}.h5") for s in set(seeds[int(i)] for i in index)}
-    robot = torch.as_tensor(np.stack([robot_tokens(episodes[seeds[int(i)]].external.robot_mask[int(data.arrays["frame"][i])], h, w)
+    robot = torch.as_tensor(np.stack([robot_cells(episodes[seeds[int(i)]].external.robot_mask[int(data.arrays["frame"][i])], h, w)
                                       for i in index]))
     valid = batch["ext_mask"]
     rng = np.random.default_rng(1)

@@ -127,8 +127,9 @@ TASK_VERSIONS: dict[str, int] = {"drill_in_box": 2,    # 2: the drill is release
 # Which config parts each cached stage depends on: a stage's hash changes only when these do.
 STAGE_DEPENDENCIES = {
     "demos": ("task",),
+    # history length is stored; the PCA is fit on the training split
     "dataset": ("task", "reconstruction", "features", "model.history", "model.external_camera",
-                "model.external_without_robot", "train.val_fraction"),  # history length is stored; the PCA is fit on the training split
+                "model.external_without_robot", "train.val_fraction"),
     "train": ("task", "reconstruction", "features", "model", "diffusion.train_steps", "diffusion.position_schedule",
               "diffusion.rotation_schedule", "train", "seed"),  # the sampler only matters at evaluation
     "eval": ("task", "reconstruction", "features", "model", "diffusion", "train", "eval", "seed"),

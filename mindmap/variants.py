@@ -65,7 +65,8 @@ def paper(cfg):  # the published hyperparameters (REFERENCE.md); for GPU users
 
 @preset("cpu")
 def cpu(cfg):  # real results on a 2-core machine within hours
-    # 100 demos, as the paper: on mug_in_drawer mindmap 23/50 against 11/50 with 20, diffuser_actor 0/50 (results/demos100)
+    # 100 demos, as the paper: on mug_in_drawer mindmap 23/50 against 11/50 with 20, diffuser_actor 0/50
+    # (results/demos100)
     cfg = _set(cfg, "task", num_demos=100, image_size=128, record_every=2)
     cfg = _set(cfg, "features", input_size=126, dim=64)
     # 128 map tokens: 0.11 CPU-s per step (0.34 s at 512); on mug_in_drawer with 100 demos 23/50 as at 512, the

@@ -323,21 +323,23 @@ def test_grasp_end_labels():
 
 
 @pytest.mark.slow
-def test_grasp_tracer_sees_the_expert_open_over_the_target_bin():
+@pytest.mark.parametrize("task", ["mug_in_drawer", "stick_in_bin"])
+def test_grasp_tracer_sees_the_expert_open_over_the_target_bin(task):
     from mindmap.evaluate import ExpertActor, run_episode
     from mindmap.sim import get_task
     from mindmap.variants import build_config
     tool = _diagnose_drops()
-    cfg = build_config("mug_in_drawer", preset="smoke", overrides=["eval.max_steps=700"])
-    env = get_task("mug_in_drawer").make_env(cfg.task)
+    cfg = build_config(task, preset="smoke", overrides=["eval.max_steps=700"])
+    env = get_task(task).make_env(cfg.task)
     try:
-        tracer = tool.GraspTracer(ExpertActor(env), env, margin=0.0)
+        tracer = tool.GraspTracer(ExpertActor(env), env, margin=0.0, probe=tool.PROBES[task]())
         result = run_episode(env, tracer, 3, cfg)
         end = tracer.result()
     finally:
         env.close()
     assert result.success, result
     assert tool.label(end) == "opened_over_target", end
+    assert end.miss_cm < 10, end  # released over the bin's inner footprint
     assert 50 < end.held_steps < result.steps, end  # grasped for the carry only
     assert tool.main(["--checkpoint", "x", "--episodes", "/nowhere.csv", "--out", "/tmp/x.md"]) == 2
 

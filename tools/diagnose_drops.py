@@ -1,6 +1,6 @@
-"""Where did the mug go? Replays failed mug_in_drawer episodes of an evaluation and says, for each,
-how the grasp ended: the failure reason `dropped_object` lumps a mug lost while the gripper stayed
-closed with one the policy let go of in the wrong place.
+"""Where did the object go? Replays failed mug_in_drawer or stick_in_bin episodes of an evaluation and
+says, for each, how the grasp ended: the failure reason `dropped_object` lumps an object lost while the
+gripper stayed closed with one the policy let go of in the wrong place.
 
     python tools/diagnose_drops.py --checkpoint runs/train/<dir> --episodes runs/eval/<dir>/episodes.csv \
         --out results/drops/mug_in_drawer-diffuser_actor.md
@@ -9,13 +9,14 @@ The replay runs in a fresh process with mindmap/reproducible.py's numerics. It i
 when that was evaluated the same way; runs evaluated with oneDNN on (before session 4), or inside the
 process that had just trained the policy, can end differently on replay (results/ANALYSIS.md), which is
 why the table counts by the replayed reason and says how many replays ended as logged.
-Labels (`grasp_end`), from the last moment the mug stopped being grasped (robosuite's grasp check):
-  never_held       the mug moved but was never grasped (pushed or knocked)
+Labels (`grasp_end`), from the last moment the object stopped being grasped (robosuite's grasp check):
+  never_held       the object moved but was never grasped (pushed or knocked)
   held_at_end      still grasped when the episode ended
   slipped          the grasp ended while the commanded gripper was closed (lost in the carry)
   opened_over_target / opened_over_other_bin / opened_elsewhere
-                   the policy opened the gripper; where the mug was then (x, y inside a bin's footprint
-                   grown by `--margin` metres), world frame
+                   the policy opened the gripper; where the object was then (x, y inside a bin's
+                   footprint grown by `--margin` metres), world frame
+`miss_cm` is the horizontal distance from the object to the target bin's centre when the grasp ended.
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ import sys
 from collections import Counter
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -37,16 +39,42 @@ from mindmap.evaluate import ExpertActor, checkpoint_config, make_actor, read_ep
 LABELS = ("never_held", "held_at_end", "slipped", "opened_over_target", "opened_over_other_bin", "opened_elsewhere")
 
 
+@dataclass(frozen=True)
+class TaskProbe:
+    """What the tracer reads from a task's env; positions are world metres."""
+    held: Callable          # env -> bool: the object is grasped (robosuite's grasp check)
+    object_xyz: Callable    # env -> (3,) the object's grasp reference point
+    bins: Callable          # env -> [(centre (2,), half extents (2,))] of the bins' inner footprints, x, y
+    target: Callable        # env -> index into bins of the right one
+
+
+def _mug_probe() -> TaskProbe:
+    from mindmap.sim.arm.mug_in_drawer import BIN_INNER
+    return TaskProbe(lambda env: env.is_grasping(env.mug), lambda env: env.mug_axis_pos(),
+                     lambda env: [(env.bin_centre(i)[:2], np.asarray(BIN_INNER[:2])) for i in (0, 1)],
+                     lambda env: env.target)
+
+
+def _stick_probe() -> TaskProbe:
+    from mindmap.sim.humanoid.stick_in_bin import BIN_INNER
+    return TaskProbe(lambda env: env.held(), lambda env: env.stick_pos(),
+                     lambda env: [(env.bin_centre[:2], np.full(2, BIN_INNER))], lambda env: 0)
+
+
+PROBES = {"mug_in_drawer": _mug_probe, "stick_in_bin": _stick_probe}
+
+
 @dataclass
 class GraspEnd:
-    """How the last grasp of the episode's mug ended. Positions are world metres."""
-    held: bool                      # the mug was grasped at some step
+    """How the last grasp of the episode's object ended. Positions are world metres."""
+    held: bool                      # the object was grasped at some step
     held_at_end: bool               # ... and still is at the last step
-    gripper_closed: bool            # commanded closedness at the step the grasp ended (> 0.5)
-    mug_xyz: tuple                  # mug centre when the grasp ended
-    bin_index: int | None           # bin whose footprint (grown by the margin) holds mug_xyz's x, y
+    gripper_closed: bool            # commanded closedness at the step the grasp ended (> 0.5, any hand)
+    object_xyz: tuple               # object's reference point when the grasp ended
+    bin_index: int | None           # bin whose footprint (grown by the margin) holds object_xyz's x, y
     target: int                     # the episode's target bin
-    held_steps: int = 0             # control steps on which the mug was grasped, over the whole episode
+    held_steps: int = 0             # control steps on which the object was grasped, over the whole episode
+    miss_cm: float = float("nan")   # horizontal distance of object_xyz from the target bin's centre
 
 
 def label(end: GraspEnd) -> str:
@@ -62,11 +90,11 @@ def label(end: GraspEnd) -> str:
 
 
 class GraspTracer:
-    """Wraps an evaluation actor; after each control step it notes whether the mug is grasped, and keeps
+    """Wraps an evaluation actor; after each control step it notes whether the object is grasped, and keeps
     the state at the last step on which a grasp ended."""
 
-    def __init__(self, actor, env, margin: float):
-        self.actor, self.env, self.margin = actor, env, margin
+    def __init__(self, actor, env, margin: float, probe: TaskProbe):
+        self.actor, self.env, self.margin, self.probe = actor, env, margin, probe
 
     def reset(self, seed):
         self.held = self.was_held = False
@@ -78,42 +106,45 @@ class GraspTracer:
     def choose_next(self):
         keypose = self.actor.choose_next()
         if keypose is not None:
-            self.commanded_closed = bool(keypose.closedness[0] > 0.5)
+            self.commanded_closed = bool(np.max(keypose.closedness) > 0.5)  # the idle hand stays open
         return keypose
 
     def on_step(self, step):
         self.actor.on_step(step)
-        held = self.env.is_grasping(self.env.mug)
+        held = self.probe.held(self.env)
         if self.held and not held:
             self.end = self._grasp_end()
         self.held, self.was_held = held, self.was_held or held
         self.held_steps += held
 
+    def _where(self) -> tuple[tuple, int | None, int, float]:
+        xyz, bins, target = self.probe.object_xyz(self.env), self.probe.bins(self.env), self.probe.target(self.env)
+        inside = [i for i, (c, half) in enumerate(bins) if np.all(np.abs(xyz[:2] - c) < half + self.margin)]
+        miss = float(np.linalg.norm(xyz[:2] - bins[target][0])) * 100
+        return tuple(np.round(xyz, 3)), inside[0] if inside else None, target, round(miss, 1)
+
     def _grasp_end(self) -> GraspEnd:
-        from mindmap.sim.arm.mug_in_drawer import BIN_INNER
-        xyz = self.env.mug_axis_pos()
-        inside = [i for i in (0, 1) if all(abs(xyz[k] - self.env.bin_centre(i)[k]) < BIN_INNER[k] + self.margin
-                                           for k in (0, 1))]
-        return GraspEnd(True, False, self.commanded_closed, tuple(np.round(xyz, 3)),
-                        inside[0] if inside else None, self.env.target)
+        xyz, inside, target, miss = self._where()
+        return GraspEnd(True, False, self.commanded_closed, xyz, inside, target, miss_cm=miss)
 
     def result(self) -> GraspEnd:
         if self.end is not None and not self.held:
             return replace(self.end, held_steps=self.held_steps)
-        xyz = tuple(np.round(self.env.mug_axis_pos(), 3))
-        return GraspEnd(self.was_held, self.held, self.commanded_closed, xyz, None, self.env.target, self.held_steps)
+        xyz, _, target, miss = self._where()
+        return GraspEnd(self.was_held, self.held, self.commanded_closed, xyz, None, target, self.held_steps, miss)
 
 
 def diagnose(checkpoint: Path, episodes_csv: Path, reasons: set[str], margin: float,
              limit: int | None = None) -> list[dict]:
     """One row per replayed episode: seed, the CSV's and the replay's failure reason, the grasp_end label,
-    and for comparison the steps the scripted expert holds the mug on the same seed."""
+    and for comparison the steps the scripted expert holds the object on the same seed."""
     cfg = checkpoint_config(checkpoint, [])
-    if cfg.task.name != "mug_in_drawer":
-        raise ConfigError(f"task {cfg.task.name!r}: diagnose_drops knows mug_in_drawer only")
+    if cfg.task.name not in PROBES:
+        raise ConfigError(f"task {cfg.task.name!r}: diagnose_drops knows {', '.join(PROBES)}")
+    probe = PROBES[cfg.task.name]()
     picked = [r for r in read_episodes_csv(episodes_csv) if not r.success and r.failure_reason in reasons]
     env, actor = make_actor(cfg, "policy", checkpoint)
-    tracer, expert = GraspTracer(actor, env, margin), GraspTracer(ExpertActor(env), env, margin)
+    tracer, expert = GraspTracer(actor, env, margin, probe), GraspTracer(ExpertActor(env), env, margin, probe)
     rows = []
     try:
         for logged in picked[:limit]:
@@ -123,7 +154,7 @@ def diagnose(checkpoint: Path, episodes_csv: Path, reasons: set[str], margin: fl
             rows.append({"seed": logged.seed, "logged_reason": logged.failure_reason,
                          "replayed_reason": replay.failure_reason or "success", "grasp_end": label(end),
                          **{k: v for k, v in asdict(end).items()
-                            if k in ("mug_xyz", "bin_index", "target", "held_steps")},
+                            if k in ("object_xyz", "bin_index", "target", "held_steps", "miss_cm")},
                          "expert_held_steps": expert.result().held_steps})
             print(f"seed {logged.seed}: {logged.failure_reason} -> {rows[-1]['grasp_end']}", flush=True)
     finally:
@@ -144,7 +175,7 @@ def markdown(rows: list[dict], title: str) -> str:
     for who, key in (("policy", "held_steps"), ("expert, same seeds", "expert_held_steps")):
         held = sorted(r[key] for r in rows if r["grasp_end"] != "never_held")
         if held:
-            lines += ["", f"control steps with the mug grasped, {who} (episodes the policy held it): "
+            lines += ["", f"control steps with the object grasped, {who} (episodes the policy held it): "
                           f"median {held[len(held) // 2]}, min {held[0]}, max {held[-1]}"]
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else ["seed"], lineterminator="\n")

@@ -4,9 +4,12 @@
     python tools/sampler_check.py --checkpoint runs/train/<dir> --dataset runs/dataset/<dir> \
         --samplers ddim:10 ddim:100 ddpm:25 ddpm:100 --out results/sampler_check/<name>.md
 
-Prints, per sampler and split: median and 90th-percentile position error (cm, world metres x 100,
-first end effector), closedness accuracy and the sampling time. The same fixed samples and noise
-seed are used for every sampler, so the rows differ only by the sampler.
+Prints, per sampler and split: median and 90th-percentile position error (cm, world metres x 100, of
+the acting end effector: the one closed in the target or the last history step, else the one that
+moves most), closedness accuracy and the sampling time. The same fixed samples and noise seed are
+used for every sampler, so the rows differ only by the sampler. `--by-phase` adds a row per phase of
+the acting hand (reach: open -> open, grasp: open -> closed, carry: closed -> closed, release:
+closed -> open), e.g. to see whether the release keypose over an out-of-view bin is what fails.
 """
 from __future__ import annotations
 
@@ -23,13 +26,37 @@ from mindmap.data.dataset import KeyposeDataset
 from mindmap.train import load_policy
 
 
-def measure(policy, batch: dict, sampler: str, steps: int) -> dict:
+PHASES = ("reach", "grasp", "carry", "release")
+
+
+def acting_eef(batch: dict) -> torch.Tensor:
+    """(B,) index of the end effector that acts: closed now or next, else the one whose target moves most."""
+    was, will = batch["history_closedness"][:, -1] > 0.5, batch["target_closedness"] > 0.5
+    moves = (batch["target_pos"] - batch["history_pos"][:, -1]).norm(dim=-1)
+    score = (was | will).float() * 10 + moves  # a closed hand outranks any move (< 10 m)
+    return score.argmax(dim=1)
+
+
+def phase_of(batch: dict, eef: torch.Tensor) -> list[str]:
+    rows = torch.arange(len(eef))
+    was = batch["history_closedness"][rows, -1, eef] > 0.5
+    will = batch["target_closedness"][rows, eef] > 0.5
+    return [PHASES[2 * int(w) + int(n)] for w, n in zip(was, will)]
+
+
+def measure(policy, batch: dict, sampler: str, steps: int) -> tuple[dict, torch.Tensor, float]:
+    """Per-sample acting-hand position error (cm) and closedness hit, and the sampling time (s)."""
     start = time.perf_counter()
     out = policy.sample(batch, generator=torch.Generator().manual_seed(0), sampler=sampler, steps=steps)
-    error = (out["pos"] - batch["target_pos"])[:, 0].norm(dim=-1) * 100
-    closed = ((out["closedness"] > 0.5).float() == batch["target_closedness"]).float().mean()
-    return dict(median=float(error.median()), p90=float(error.quantile(0.9)), closedness=float(closed),
-                seconds=time.perf_counter() - start)
+    seconds = time.perf_counter() - start
+    rows, eef = torch.arange(len(batch["target_pos"])), acting_eef(batch)
+    error = (out["pos"] - batch["target_pos"])[rows, eef].norm(dim=-1) * 100
+    closed = ((out["closedness"] > 0.5).float() == batch["target_closedness"]).all(dim=1).float()
+    return error, closed, seconds
+
+
+def summary(error: torch.Tensor, closed: torch.Tensor) -> str:
+    return f"{len(error)} | {float(error.median()):.1f} | {float(error.quantile(0.9)):.1f} | {float(closed.mean()):.2f}"
 
 
 def main(argv=None) -> int:
@@ -38,7 +65,8 @@ def main(argv=None) -> int:
     parser.add_argument("--dataset", type=Path, required=True)
     parser.add_argument("--samplers", nargs="+", default=["ddim:10", "ddpm:25", "ddpm:100"], help="name:steps")
     parser.add_argument("--splits", nargs="+", default=["val", "train"])
-    parser.add_argument("--samples", type=int, default=64)
+    parser.add_argument("--samples", type=int, default=64, help="per split; 0: all of it")
+    parser.add_argument("--by-phase", action="store_true", help="add a row per phase of the acting hand")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
     try:
@@ -49,18 +77,24 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     policy, cfg = load_policy(args.checkpoint)
     lines = [f"checkpoint `{args.checkpoint.name}`, {args.samples} samples per split, noise seed 0", "",
-             "| split | sampler | position error median (cm) | p90 (cm) | closedness accuracy | time (s) |",
-             "|---|---|---|---|---|---|"]
+             "| split | sampler | phase | samples | position error median (cm) | p90 (cm) | closedness accuracy "
+             "| time (s) |", "|---|---|---|---|---|---|---|---|"]
     for split in args.splits:
         data = KeyposeDataset(args.dataset, split, cfg.train.val_fraction)
-        index = np.random.default_rng(0).choice(len(data), min(len(data), args.samples), replace=False)
+        count = len(data) if args.samples <= 0 else min(len(data), args.samples)
+        index = np.random.default_rng(0).choice(len(data), count, replace=False)
         items = [data[int(i)] for i in index]
         batch = {k: torch.stack([item[k] for item in items]) for k in items[0]}
+        phases = np.array(phase_of(batch, acting_eef(batch)))
         for name, steps in samplers:
-            r = measure(policy, batch, name, steps)
-            lines.append(f"| {split} | {name}-{steps} | {r['median']:.1f} | {r['p90']:.1f} | {r['closedness']:.2f} "
-                         f"| {r['seconds']:.1f} |")
-            print(lines[-1], flush=True)
+            error, closed, seconds = measure(policy, batch, name, steps)
+            first = len(lines)
+            lines.append(f"| {split} | {name}-{steps} | all | {summary(error, closed)} | {seconds:.1f} |")
+            for phase in PHASES if args.by_phase else ():
+                pick = torch.from_numpy(phases == phase)
+                if pick.any():
+                    lines.append(f"| {split} | {name}-{steps} | {phase} | {summary(error[pick], closed[pick])} | |")
+            print("\n".join(lines[first:]), flush=True)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(args.out, "\n".join(lines) + "\n")

@@ -42,6 +42,9 @@ class ReconstructionConfig:
     crop_to_workspace: bool = True
     num_vertices: int = 2048          # reconstruction tokens sampled per timestamp
     sample_stride: int = 1            # dataset: a sample every this many recorded frames
+    # ... plus every frame on which a keypose was reached: the states a closed-loop policy decides in
+    # (with stride 2, 65 % of stick_in_bin's decision frames were never trained on; results/ANALYSIS.md)
+    keep_decision_frames: bool = False
 
 
 @dataclass(frozen=True)
@@ -137,7 +140,7 @@ STAGE_DEPENDENCIES = {
 
 # Fields added after runs were cached and published, with their defaults: a config that keeps the default
 # hashes as before the field existed, so caches and runs.csv rows stay valid (add new fields here).
-LATER_FIELDS = {"model.external_without_robot": False}
+LATER_FIELDS = {"model.external_without_robot": False, "reconstruction.keep_decision_frames": False}
 
 # ---------------------------------------------------------------- overrides
 

@@ -5,6 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from mindmap.config import stage_hash
 from mindmap.data.builder import build_dataset, is_complete, load_meta
 from mindmap.data.dataset import KeyposeDataset
 from mindmap.data.demo_file import CameraSeries, Episode, episode_filename, read_episode, write_episode
@@ -84,6 +85,22 @@ def test_shapes_masks_and_targets(demos, tmp_path):
     assert not data.arrays["mesh_xyz"][~data.arrays["mesh_mask"]].any()
     train, val = KeyposeDataset(out, "train", 0.5), KeyposeDataset(out, "val", 0.5)
     assert train.episodes == [0] and val.episodes == [1] and len(train) + len(val) == len(data)
+
+
+def test_stride_keeps_the_frames_decisions_are_made_on(tmp_path):
+    """With a stride, the frames on which keyposes are reached (3: odd) are the states a closed-loop
+    policy decides in; keep_decision_frames adds them to the every-other-frame samples."""
+    write_episode(tmp_path / "demos" / episode_filename(0), synthetic_episode(0))
+    frames = {}
+    for keep in (False, True):
+        cfg = config(**{"reconstruction.sample_stride": 2, "reconstruction.keep_decision_frames": keep})
+        out = build_dataset(cfg, tmp_path / "demos", tmp_path / f"ds_{keep}", progress=False)
+        frames[keep] = KeyposeDataset(out, "all").arrays["frame"].tolist()
+    assert frames[False] == [0, 2, 4, 6, 8]  # frame 3, where keypose 1 was reached, is skipped
+    assert frames[True] == [0, 2, 3, 4, 6, 8]  # 9 ends the last keypose: nothing left to predict
+    base = config(**{"reconstruction.sample_stride": 2})
+    assert stage_hash(base, "dataset") != stage_hash(
+        config(**{"reconstruction.sample_stride": 2, "reconstruction.keep_decision_frames": True}), "dataset")
 
 
 def test_no_leakage_from_the_future(tmp_path):

@@ -9,7 +9,8 @@ the acting end effector: the one closed in the target or the last history step, 
 moves most), closedness accuracy and the sampling time. The same fixed samples and noise seed are
 used for every sampler, so the rows differ only by the sampler. `--by-phase` adds a row per phase of
 the acting hand (reach: open -> open, grasp: open -> closed, carry: closed -> closed, release:
-closed -> open), e.g. to see whether the release keypose over an out-of-view bin is what fails.
+closed -> open; look: the head turns by more than 0.1 rad), e.g. to see whether the release keypose over
+an out-of-view bin is what fails. Head-yaw error is in degrees (humanoid tasks).
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ from mindmap.data.dataset import KeyposeDataset
 from mindmap.train import load_policy
 
 
-PHASES = ("reach", "grasp", "carry", "release")
+PHASES = ("reach", "grasp", "carry", "release", "look")
 
 
 def acting_eef(batch: dict) -> torch.Tensor:
@@ -38,25 +39,32 @@ def acting_eef(batch: dict) -> torch.Tensor:
 
 
 def phase_of(batch: dict, eef: torch.Tensor) -> list[str]:
+    """The acting hand's phase; "look" where the head turns (> 0.1 rad) instead."""
     rows = torch.arange(len(eef))
     was = batch["history_closedness"][rows, -1, eef] > 0.5
     will = batch["target_closedness"][rows, eef] > 0.5
-    return [PHASES[2 * int(w) + int(n)] for w, n in zip(was, will)]
+    turns = ((batch["target_head_yaw"] - batch["history_head_yaw"][:, -1]).abs() > 0.1 if "target_head_yaw" in batch
+             else torch.zeros(len(eef), dtype=torch.bool))
+    return ["look" if t else PHASES[2 * int(w) + int(n)] for w, n, t in zip(was, will, turns)]
 
 
-def measure(policy, batch: dict, sampler: str, steps: int) -> tuple[dict, torch.Tensor, float]:
-    """Per-sample acting-hand position error (cm) and closedness hit, and the sampling time (s)."""
+def measure(policy, batch: dict, sampler: str, steps: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, float]:
+    """Per sample: acting-hand position error (cm), closedness hit, head-yaw error (degrees, 0 without a
+    head); and the sampling time (s)."""
     start = time.perf_counter()
     out = policy.sample(batch, generator=torch.Generator().manual_seed(0), sampler=sampler, steps=steps)
     seconds = time.perf_counter() - start
     rows, eef = torch.arange(len(batch["target_pos"])), acting_eef(batch)
     error = (out["pos"] - batch["target_pos"])[rows, eef].norm(dim=-1) * 100
     closed = ((out["closedness"] > 0.5).float() == batch["target_closedness"]).all(dim=1).float()
-    return error, closed, seconds
+    yaw = (out["head_yaw"] - batch["target_head_yaw"]).abs().rad2deg() if "target_head_yaw" in batch \
+        else torch.zeros(len(error))
+    return error, closed, yaw, seconds
 
 
-def summary(error: torch.Tensor, closed: torch.Tensor) -> str:
-    return f"{len(error)} | {float(error.median()):.1f} | {float(error.quantile(0.9)):.1f} | {float(closed.mean()):.2f}"
+def summary(error: torch.Tensor, closed: torch.Tensor, yaw: torch.Tensor) -> str:
+    return (f"{len(error)} | {float(error.median()):.1f} | {float(error.quantile(0.9)):.1f} | {float(closed.mean()):.2f}"
+            f" | {float(yaw.median()):.1f} | {float(yaw.quantile(0.9)):.1f}")
 
 
 def main(argv=None) -> int:
@@ -78,7 +86,7 @@ def main(argv=None) -> int:
     policy, cfg = load_policy(args.checkpoint)
     lines = [f"checkpoint `{args.checkpoint.name}`, {args.samples} samples per split, noise seed 0", "",
              "| split | sampler | phase | samples | position error median (cm) | p90 (cm) | closedness accuracy "
-             "| time (s) |", "|---|---|---|---|---|---|---|---|"]
+             "| head yaw error median (deg) | p90 (deg) | time (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for split in args.splits:
         data = KeyposeDataset(args.dataset, split, cfg.train.val_fraction)
         count = len(data) if args.samples <= 0 else min(len(data), args.samples)
@@ -87,13 +95,13 @@ def main(argv=None) -> int:
         batch = {k: torch.stack([item[k] for item in items]) for k in items[0]}
         phases = np.array(phase_of(batch, acting_eef(batch)))
         for name, steps in samplers:
-            error, closed, seconds = measure(policy, batch, name, steps)
+            error, closed, yaw, seconds = measure(policy, batch, name, steps)
             first = len(lines)
-            lines.append(f"| {split} | {name}-{steps} | all | {summary(error, closed)} | {seconds:.1f} |")
+            lines.append(f"| {split} | {name}-{steps} | all | {summary(error, closed, yaw)} | {seconds:.1f} |")
             for phase in PHASES if args.by_phase else ():
                 pick = torch.from_numpy(phases == phase)
                 if pick.any():
-                    lines.append(f"| {split} | {name}-{steps} | {phase} | {summary(error[pick], closed[pick])} | |")
+                    lines.append(f"| {split} | {name}-{steps} | {phase} | {summary(error[pick], closed[pick], yaw[pick])} | |")
             print("\n".join(lines[first:]), flush=True)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

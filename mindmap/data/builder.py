@@ -78,13 +78,15 @@ def _fit_pca(cfg: ExperimentConfig, builder: TokenBuilder, demo_paths: list[Path
 
 def build_episode_samples(cfg: ExperimentConfig, builder: TokenBuilder, ep, timings: dict) -> dict:
     """Replay one demo in time order through the extractor and a fresh FeatureTSDF; a sample every
-    `sample_stride` frames uses only frames at or before it (no leakage from the future)."""
+    `sample_stride` frames (and, with keep_decision_frames, on every frame a keypose was reached) uses
+    only frames at or before it (no leakage from the future)."""
     builder.reset()
     t0 = time.perf_counter()
     ego_feats = builder.features(ep.ego.rgb)  # every frame is integrated, so every frame is extracted
     timings["extract"] += time.perf_counter() - t0
     keyposes = keypose_arrays(ep.kp_pos, ep.kp_quat, ep.kp_closedness, ep.kp_head_yaw)
     stride = cfg.reconstruction.sample_stride
+    decisions = set(ep.reached_frame.tolist()) if cfg.reconstruction.keep_decision_frames else set()
     samples: dict[str, list] = {}
     for t in range(len(ep.ego.rgb)):
         t0 = time.perf_counter()
@@ -92,7 +94,7 @@ def build_episode_samples(cfg: ExperimentConfig, builder: TokenBuilder, ep, timi
                           ep.ego.robot_mask[t], ego_feats[t])
         timings["integrate"] += time.perf_counter() - t0
         indices = history_indices(ep.reached_frame, t, cfg.model.history)
-        if t % stride or indices is None:
+        if (t % stride and t not in decisions) or indices is None:
             continue
         history, target = indices
         t0 = time.perf_counter()

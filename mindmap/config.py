@@ -125,7 +125,8 @@ RECONSTRUCTION_VERSION = 2
 # Bumped per task when its scene, physics or expert changes, so its demos and everything built from them
 # are remade. A task absent here is version 1 and adds nothing to the hash (caches made before this existed stay valid).
 TASK_VERSIONS: dict[str, int] = {"drill_in_box": 2,    # 2: the drill is released 3 cm above the box floor
-                                  "cube_stacking": 2}  # 2: a cube is released 12 mm above the stack
+                                  "cube_stacking": 2,  # 2: a cube is released 12 mm above the stack
+                                  "stick_in_bin": 2}   # 2: the pick aims 2.5 cm behind the stick's axis
 
 # Which config parts each cached stage depends on: a stage's hash changes only when these do.
 STAGE_DEPENDENCIES = {

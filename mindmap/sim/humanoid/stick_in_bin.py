@@ -19,6 +19,10 @@ TABLE_HALF = (0.14, 0.22)              # half extents (x, y)
 STICK_R, STICK_HALF = 0.017, 0.10      # candle cylinder radius and half length
 DISC_R, DISC_HALF = 0.035, 0.006       # candlestick foot
 GRASP_Z = 0.06                         # grasp height above the table top, metres
+# v2: the pick aims this far behind the stick's axis (world -x, toward the robot). At the v1 aim a pick 1 cm too
+# far forward knocked the stick over in 3 of 8 seeds; with this margin 2 cm errors fail 1 of 8
+# (results/grasp_tolerance/), which a learned policy's ~1-2 cm grasp error needs.
+GRASP_BACK = 0.025
 STICK_X, STICK_Y = (0.34, 0.37), (-0.03, 0.03)
 BIN_INNER, BIN_H, BIN_WALL = 0.14, 0.10, 0.01    # inner half width, height, wall thickness
 BIN_TOP = 1.00                         # rim height
@@ -97,6 +101,7 @@ class StickInBinExpert(HumanoidExpert):
         env: StickInBinEnv = self.env
         yield from self.scan([SCAN_YAW, -SCAN_YAW])
         axis = env.stick_pos().copy()
+        axis[0] -= GRASP_BACK
         axis[2] = TABLE_TOP + GRASP_Z
         yield from self.pick(env.side, axis)
         target = env.bin_centre.copy()

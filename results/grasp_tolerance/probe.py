@@ -1,0 +1,63 @@
+"""How precise must a stick_in_bin grasp be? The scripted expert, with its whole pick (approach, slide in,
+close, lift) shifted by a horizontal offset of R cm in one of 8 directions, on held-out seeds. The policy's
+offline grasp-keypose error is 1.2-1.3 cm median, 2 cm p90 (results/phase_check/); this says what such an
+error costs when the expert does everything else right.
+
+    .venv/bin/python results/grasp_tolerance/probe.py [base=DX_CM] R_CM [R_CM ...] > results/grasp_tolerance/stick_in_bin.md
+
+base=DX_CM first shifts every pick by DX_CM along world x (to find a nominal grasp with margin both ways).
+The tables here were measured on stick_in_bin v1; v2's expert aims GRASP_BACK = 2.5 cm behind the axis, i.e.
+v1's base=-2.5, so on v2 the same numbers come from base=0.
+"""
+import sys
+from collections import Counter
+
+import numpy as np
+
+from mindmap.evaluate import run_episode
+from mindmap.sim import get_task
+from mindmap.sim.humanoid.stick_in_bin import StickInBinExpert
+from mindmap.variants import build_config
+
+SEEDS = range(1_000_000, 1_000_008)  # evaluation seeds; direction k * 45 deg for seed 1,000,000 + k
+
+
+class OffsetActor:
+    def __init__(self, env, offset):
+        self.env, self.offset = env, offset
+
+    def reset(self, seed):
+        offset = self.offset(seed)
+
+        class Shifted(StickInBinExpert):
+            def pick(self, arm, axis_point):
+                yield from super().pick(arm, axis_point + offset)
+
+        self.expert = Shifted(self.env)
+
+    def on_step(self, step):
+        pass
+
+    def choose_next(self):
+        return self.expert.next_keypose()
+
+
+cfg = build_config("stick_in_bin", preset="cpu")
+env = get_task("stick_in_bin").make_env(cfg.task)
+args = sys.argv[1:]
+base = float(args.pop(0).split("=")[1]) / 100 if args and args[0].startswith("base=") else 0.0
+print(f"picks shifted by {base * 100:.1f} cm along world x, then by the offset\n")
+print("| offset (cm) | episodes | success | failure reasons | failed directions (deg, world: 0 = +x ahead, 90 = +y left) |\n"
+      "|---|---|---|---|---|")
+for r in (float(a) for a in args):
+    def offset(seed):
+        a = np.radians(45.0 * (seed - SEEDS[0]))
+        return np.array([np.cos(a) * r / 100 + base, np.sin(a) * r / 100, 0.0])
+    actor = OffsetActor(env, offset)
+    results = [run_episode(env, actor, seed, cfg) for seed in SEEDS]
+    wins = sum(res.success for res in results)
+    reasons = Counter(res.failure_reason for res in results if not res.success)
+    failed = [45 * k for k, res in enumerate(results) if not res.success]
+    print(f"| {r:.1f} | {len(results)} | {wins} | {', '.join(f'{k} {v}' for k, v in sorted(reasons.items()))} "
+          f"| {', '.join(map(str, failed))} |", flush=True)
+env.close()

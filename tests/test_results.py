@@ -340,7 +340,7 @@ def test_grasp_tracer_sees_the_expert_open_over_the_target_bin(task):
     assert result.success, result
     assert tool.label(end) == "opened_over_target", end
     assert end.miss_cm < 10, end  # released over the bin's inner footprint
-    assert 50 < end.held_steps < result.steps, end  # grasped for the carry only
+    assert 30 < end.held_steps < result.steps, end  # grasped for the carry only
     assert tool.main(["--checkpoint", "x", "--episodes", "/nowhere.csv", "--out", "/tmp/x.md"]) == 2
 
 

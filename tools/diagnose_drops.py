@@ -43,6 +43,7 @@ LABELS = ("never_held", "held_at_end", "slipped", "opened_over_target", "opened_
 class TaskProbe:
     """What the tracer reads from a task's env; positions are world metres."""
     held: Callable          # env -> bool: the object is grasped (robosuite's grasp check)
+    touching: Callable      # env -> bool: any hand geom touches it (a closed hand can carry without the thumb)
     object_xyz: Callable    # env -> (3,) the object's grasp reference point
     bins: Callable          # env -> [(centre (2,), half extents (2,))] of the bins' inner footprints, x, y
     target: Callable        # env -> index into bins of the right one
@@ -50,14 +51,16 @@ class TaskProbe:
 
 def _mug_probe() -> TaskProbe:
     from mindmap.sim.arm.mug_in_drawer import BIN_INNER
-    return TaskProbe(lambda env: env.is_grasping(env.mug), lambda env: env.mug_axis_pos(),
+    grasped = lambda env: env.is_grasping(env.mug)  # noqa: E731
+    return TaskProbe(grasped, grasped, lambda env: env.mug_axis_pos(),
                      lambda env: [(env.bin_centre(i)[:2], np.asarray(BIN_INNER[:2])) for i in (0, 1)],
                      lambda env: env.target)
 
 
 def _stick_probe() -> TaskProbe:
     from mindmap.sim.humanoid.stick_in_bin import BIN_INNER
-    return TaskProbe(lambda env: env.held(), lambda env: env.stick_pos(),
+    return TaskProbe(lambda env: env.held(), lambda env: any(env.touching(a, env.stick) for a in ("right", "left")),
+                     lambda env: env.stick_pos(),
                      lambda env: [(env.bin_centre[:2], np.full(2, BIN_INNER))], lambda env: 0)
 
 
@@ -111,7 +114,8 @@ class GraspTracer:
 
     def on_step(self, step):
         self.actor.on_step(step)
-        held = self.probe.held(self.env)
+        # a grasp lasts while the hand stays closed on the object, even if the grasp check flickers
+        held = self.probe.held(self.env) or (self.held and self.commanded_closed and self.probe.touching(self.env))
         if self.held and not held:
             self.end = self._grasp_end()
         self.held, self.was_held = held, self.was_held or held

@@ -91,7 +91,8 @@ def test_a_later_field_at_its_default_leaves_every_stage_hash_as_before():
     cfg = build_config("mug_in_drawer", "privileged_camera", preset="cpu")
     for key in LATER_FIELDS:
         section, name = key.split(".")
-        changed = replace(cfg, **{section: replace(getattr(cfg, section), **{name: not LATER_FIELDS[key]})})
+        flipped = not getattr(getattr(cfg, section), name)  # a preset may set the field already
+        changed = replace(cfg, **{section: replace(getattr(cfg, section), **{name: flipped})})
         for stage, parts in STAGE_DEPENDENCIES.items():
             depends = any(p == key or p == section for p in parts)
             assert (stage_hash(changed, stage) != stage_hash(cfg, stage)) == depends, (key, stage)

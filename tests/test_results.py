@@ -286,13 +286,15 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     spec.loader.exec_module(tool)
     run = tmp_path / "eval" / "mug-run"
     run.mkdir(parents=True)
-    save_config(build_config("mug_in_drawer", "diffuser_actor", seed=2, preset="smoke"), run)
+    save_config(build_config("mug_in_drawer", "diffuser_actor", seed=2, preset="smoke",
+                             overrides=["reconstruction.keep_decision_frames=true"]), run)
     write_episodes_csv([EpisodeResult(0, True, 90, 8, 1.0, ""), EpisodeResult(1, False, 500, 20, 1.0, "not_picked"),
                         EpisodeResult(2, False, 300, 12, 1.0, "not_picked"),
                         EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")], run / "episodes.csv")
     lines = tool.failure_table(tmp_path).splitlines()
-    assert lines[0] == "| task | variant | seed | demos | map tokens | episodes | success | not_picked | wrong_target |"
-    assert lines[2] == "| mug_in_drawer | diffuser_actor | 2 | 2 | - | 4 | 1 (25 %) | 2 | 1 |"
+    assert lines[0] == ("| task | variant | seed | demos | map tokens | options | episodes | success | not_picked "
+                        "| wrong_target |")
+    assert lines[2] == "| mug_in_drawer | diffuser_actor | 2 | 2 | - | keep_decision_frames | 4 | 1 (25 %) | 2 | 1 |"
     assert tool.main(["--cache", str(tmp_path / "nowhere")]) == 2
 
 

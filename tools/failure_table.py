@@ -4,7 +4,8 @@
 
 Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the run's
 config.json. One row per run (task, variant, seed, demos, map tokens: reconstruction.num_vertices, `-` for a
-policy that reads no map): successes, then the count of each failure reason any run reported.
+policy that reads no map; options: the config.LATER_FIELDS off their default): successes, then the count of each
+failure reason any run reported.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import sys
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
-from mindmap.config import load_config
+from mindmap.config import LATER_FIELDS, load_config
 from mindmap.evaluate import failure_counts, read_episodes_csv
 
 
@@ -23,13 +24,17 @@ def failure_table(cache: Path) -> str:
         cfg = load_config(path.parent)
         episodes = read_episodes_csv(path)
         tokens = str(cfg.reconstruction.num_vertices) if "mesh" in cfg.model.inputs else "-"
-        runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, tokens, len(episodes),
+        options = [key.split(".")[1] for key, default in LATER_FIELDS.items()
+                   if getattr(getattr(cfg, key.split(".")[0]), key.split(".")[1]) != default]
+        runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, tokens, ", ".join(options) or "-",
+                     len(episodes),
                      sum(e.success for e in episodes), failure_counts(episodes)))
     columns = sorted({reason for *_, reasons in runs for reason in reasons})
-    lines = ["| task | variant | seed | demos | map tokens | episodes | success | " + " | ".join(columns) + " |",
-             "|---|---|---|---|---|---|---|" + "---|" * len(columns)]
-    for task, variant, seed, demos, tokens, n, wins, reasons in sorted(runs, key=lambda r: r[:5]):
-        cells = [task, variant, str(seed), str(demos), tokens, str(n), f"{wins} ({100 * wins / max(n, 1):.0f} %)"]
+    lines = ["| task | variant | seed | demos | map tokens | options | episodes | success | " + " | ".join(columns)
+             + " |", "|---|---|---|---|---|---|---|---|" + "---|" * len(columns)]
+    for task, variant, seed, demos, tokens, options, n, wins, reasons in sorted(runs, key=lambda r: r[:6]):
+        cells = [task, variant, str(seed), str(demos), tokens, options, str(n),
+                 f"{wins} ({100 * wins / max(n, 1):.0f} %)"]
         lines.append("| " + " | ".join(cells + [str(reasons.get(c, 0)) for c in columns]) + " |")
     return "\n".join(lines) + "\n"
 

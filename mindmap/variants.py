@@ -71,7 +71,9 @@ def cpu(cfg):  # real results on a 2-core machine within hours
     cfg = _set(cfg, "features", input_size=126, dim=64)
     # 128 map tokens: 0.11 CPU-s per step (0.34 s at 512); on mug_in_drawer with 100 demos 23/50 as at 512, the
     # 9000-iteration stage in 28 min instead of 62 (results/paper, results/demos100; 20 demos: results/cpu_tokens)
-    cfg = _set(cfg, "reconstruction", num_vertices=128, sample_stride=2)
+    # every 2nd frame, plus every frame a keypose was reached on: 65 % of stick_in_bin's decision frames (55 % of
+    # mug's) fell between the kept ones, and the policy failed its head scan there (results/ANALYSIS.md, session 6)
+    cfg = _set(cfg, "reconstruction", num_vertices=128, sample_stride=2, keep_decision_frames=True)
     # one thread, because two threads on a shared 2-core box ran 5x slower
     cfg = _set(cfg, "model", embedding_dim=60, num_heads=4, num_history_layers=1,
                num_cross_layers=2, num_self_layers=2, num_branch_layers=1, fps_ratio=0.2)

@@ -298,6 +298,30 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     assert tool.main(["--cache", str(tmp_path / "nowhere")]) == 2
 
 
+# ---------------------------------------------------------------- tools/sampler_check.py
+
+def test_sampler_check_measures_the_acting_hand_and_names_phases():
+    import torch
+    spec = importlib.util.spec_from_file_location("sampler_check", ROOT / "tools" / "sampler_check.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    history_pos = torch.zeros(3, 3, 2, 3)
+    target_pos = torch.zeros(3, 2, 3)
+    target_pos[1, 0, 0] = 0.1  # sample 1: the right hand (0) moves, the left stays
+    history_closed = torch.zeros(3, 3, 2)
+    history_closed[0, -1, 1] = 1.0  # sample 0: the left hand (1) holds and lets go
+    target_closed = torch.zeros(3, 2)
+    target_closed[2, 1] = 1.0  # sample 2: the left hand closes
+    batch = dict(history_pos=history_pos, target_pos=target_pos, history_closedness=history_closed,
+                 target_closedness=target_closed, history_head_yaw=torch.zeros(3, 3),
+                 target_head_yaw=torch.tensor([0.0, 0.0, 0.0]))
+    eef = tool.acting_eef(batch)
+    assert eef.tolist() == [1, 0, 1]
+    assert tool.phase_of(batch, eef) == ["release", "reach", "grasp"]
+    batch["target_head_yaw"] = torch.tensor([0.0, 1.4, 0.0])  # the head turns in sample 1
+    assert tool.phase_of(batch, eef) == ["release", "look", "grasp"]
+
+
 # ---------------------------------------------------------------- tools/diagnose_drops.py
 
 def _diagnose_drops():

@@ -24,8 +24,8 @@ def failure_table(cache: Path) -> str:
         cfg = load_config(path.parent)
         episodes = read_episodes_csv(path)
         tokens = str(cfg.reconstruction.num_vertices) if "mesh" in cfg.model.inputs else "-"
-        options = [key.split(".")[1] for key, default in LATER_FIELDS.items()
-                   if getattr(getattr(cfg, key.split(".")[0]), key.split(".")[1]) != default]
+        options = [name for key, default in LATER_FIELDS.items() for section, name in [key.split(".")]
+                   if getattr(getattr(cfg, section), name) != default]
         runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, tokens, ", ".join(options) or "-",
                      len(episodes),
                      sum(e.success for e in episodes), failure_counts(episodes)))

@@ -45,7 +45,8 @@ def phase_of(batch: dict, eef: torch.Tensor) -> list[str]:
     will = batch["target_closedness"][rows, eef] > 0.5
     turns = ((batch["target_head_yaw"] - batch["history_head_yaw"][:, -1]).abs() > 0.1 if "target_head_yaw" in batch
              else torch.zeros(len(eef), dtype=torch.bool))
-    return ["look" if t else PHASES[2 * int(w) + int(n)] for w, n, t in zip(was, will, turns)]
+    by_closedness = {(False, False): "reach", (False, True): "grasp", (True, True): "carry", (True, False): "release"}
+    return ["look" if t else by_closedness[bool(w), bool(n)] for w, n, t in zip(was, will, turns)]
 
 
 def measure(policy, batch: dict, sampler: str, steps: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, float]:
@@ -101,7 +102,8 @@ def main(argv=None) -> int:
             for phase in PHASES if args.by_phase else ():
                 pick = torch.from_numpy(phases == phase)
                 if pick.any():
-                    lines.append(f"| {split} | {name}-{steps} | {phase} | {summary(error[pick], closed[pick], yaw[pick])} | |")
+                    rows = summary(error[pick], closed[pick], yaw[pick])
+                    lines.append(f"| {split} | {name}-{steps} | {phase} | {rows} | |")
             print("\n".join(lines[first:]), flush=True)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

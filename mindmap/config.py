@@ -143,6 +143,12 @@ STAGE_DEPENDENCIES = {
 # hashes as before the field existed, so caches and runs.csv rows stay valid (add new fields here).
 LATER_FIELDS = {"model.external_without_robot": False, "reconstruction.keep_decision_frames": False}
 
+
+def later_fields_set(cfg: ExperimentConfig) -> list[str]:
+    """The LATER_FIELDS keys ("section.field") whose value in cfg is not their default."""
+    return [key for key, default in LATER_FIELDS.items()
+            if getattr(getattr(cfg, key.split(".")[0]), key.split(".")[1]) != default]
+
 # ---------------------------------------------------------------- overrides
 
 def _all_keys(cfg: ExperimentConfig) -> list[str]:
@@ -268,10 +274,9 @@ def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12) -> str:
     if stage not in STAGE_DEPENDENCIES:
         raise ConfigError(f"unknown stage {stage!r}; expected one of {', '.join(STAGE_DEPENDENCIES)}")
     data = to_dict(cfg)
-    for key, default in LATER_FIELDS.items():  # at their default, fields added later leave old hashes as they were
+    for key in LATER_FIELDS.keys() - set(later_fields_set(cfg)):  # at their default, they leave old hashes as they were
         section, name = key.split(".")
-        if data[section][name] == default:
-            del data[section][name]
+        del data[section][name]
     payload = {}
     for part in STAGE_DEPENDENCIES[stage]:  # a whole section, a top-level field, or section.field
         section, _, name = part.partition(".")

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
-from mindmap.config import LATER_FIELDS, load_config
+from mindmap.config import later_fields_set, load_config
 from mindmap.evaluate import failure_counts, read_episodes_csv
 
 
@@ -24,10 +24,8 @@ def failure_table(cache: Path) -> str:
         cfg = load_config(path.parent)
         episodes = read_episodes_csv(path)
         tokens = str(cfg.reconstruction.num_vertices) if "mesh" in cfg.model.inputs else "-"
-        options = [name for key, default in LATER_FIELDS.items() for section, name in [key.split(".")]
-                   if getattr(getattr(cfg, section), name) != default]
-        runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, tokens, ", ".join(options) or "-",
-                     len(episodes),
+        options = ", ".join(key.split(".")[1] for key in later_fields_set(cfg)) or "-"
+        runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, tokens, options, len(episodes),
                      sum(e.success for e in episodes), failure_counts(episodes)))
     columns = sorted({reason for *_, reasons in runs for reason in reasons})
     lines = ["| task | variant | seed | demos | map tokens | options | episodes | success | " + " | ".join(columns)

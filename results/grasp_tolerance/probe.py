@@ -14,7 +14,7 @@ from collections import Counter
 
 import numpy as np
 
-from mindmap.evaluate import run_episode
+from mindmap.evaluate import ExpertActor, run_episode
 from mindmap.sim import get_task
 from mindmap.sim.humanoid.stick_in_bin import StickInBinExpert
 from mindmap.variants import build_config
@@ -22,9 +22,12 @@ from mindmap.variants import build_config
 SEEDS = range(1_000_000, 1_000_008)  # evaluation seeds; direction k * 45 deg for seed 1,000,000 + k
 
 
-class OffsetActor:
+class OffsetActor(ExpertActor):
+    """The scripted expert, its pick shifted by offset(seed) (world metres)."""
+
     def __init__(self, env, offset):
-        self.env, self.offset = env, offset
+        super().__init__(env)
+        self.offset = offset
 
     def reset(self, seed):
         offset = self.offset(seed)
@@ -34,12 +37,6 @@ class OffsetActor:
                 yield from super().pick(arm, axis_point + offset)
 
         self.expert = Shifted(self.env)
-
-    def on_step(self, step):
-        pass
-
-    def choose_next(self):
-        return self.expert.next_keypose()
 
 
 cfg = build_config("stick_in_bin", preset="cpu")

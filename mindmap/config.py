@@ -269,8 +269,11 @@ def load_config(path: str | Path) -> ExperimentConfig:
     return from_json((path / "config.json" if path.is_dir() else path).read_text())
 
 
-def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12) -> str:
-    """Stable content hash of exactly the config parts `stage` depends on (see STAGE_DEPENDENCIES)."""
+def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12, task_version: int | None = None) -> str:
+    """Stable content hash of exactly the config parts `stage` depends on (see STAGE_DEPENDENCIES).
+
+    task_version (default: TASK_VERSIONS' current one) hashes as an older task version would have, which
+    tells which version an existing cache directory was made with."""
     if stage not in STAGE_DEPENDENCIES:
         raise ConfigError(f"unknown stage {stage!r}; expected one of {', '.join(STAGE_DEPENDENCIES)}")
     data = to_dict(cfg)
@@ -285,7 +288,8 @@ def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12) -> str:
         payload[part] = data[section][name] if name else data[section]
     if any(part.startswith("reconstruction") for part in STAGE_DEPENDENCIES[stage]):
         payload["reconstruction_version"] = RECONSTRUCTION_VERSION
-    if "task" in STAGE_DEPENDENCIES[stage] and TASK_VERSIONS.get(cfg.task.name, 1) != 1:
-        payload["task_version"] = TASK_VERSIONS[cfg.task.name]
+    version = TASK_VERSIONS.get(cfg.task.name, 1) if task_version is None else task_version
+    if "task" in STAGE_DEPENDENCIES[stage] and version != 1:
+        payload["task_version"] = version
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(f"{stage}:{blob}".encode()).hexdigest()[:length]

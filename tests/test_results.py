@@ -284,17 +284,26 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     spec = importlib.util.spec_from_file_location("failure_table", ROOT / "tools" / "failure_table.py")
     tool = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tool)
-    run = tmp_path / "eval" / "mug-run"
-    run.mkdir(parents=True)
-    save_config(build_config("mug_in_drawer", "diffuser_actor", seed=2, preset="smoke",
-                             overrides=["reconstruction.keep_decision_frames=true"]), run)
-    write_episodes_csv([EpisodeResult(0, True, 90, 8, 1.0, ""), EpisodeResult(1, False, 500, 20, 1.0, "not_picked"),
-                        EpisodeResult(2, False, 300, 12, 1.0, "not_picked"),
-                        EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")], run / "episodes.csv")
+    from mindmap.config import TASK_VERSIONS, stage_hash
+    mug = build_config("mug_in_drawer", "diffuser_actor", seed=2, preset="smoke",
+                       overrides=["reconstruction.keep_decision_frames=true"])
+    stick = build_config("stick_in_bin", "mindmap", preset="smoke")
+    assert TASK_VERSIONS["stick_in_bin"] == 2
+    runs = {f"mug-{stage_hash(mug, 'eval')}": mug, "mug-renamed": mug,  # a name no version hashes to: "?"
+            f"stick-{stage_hash(stick, 'eval', task_version=1)}": stick}  # made before stick_in_bin v2
+    for name, cfg in runs.items():
+        (tmp_path / "eval" / name).mkdir(parents=True)
+        save_config(cfg, tmp_path / "eval" / name)
+        write_episodes_csv([EpisodeResult(0, True, 90, 8, 1.0, ""), EpisodeResult(1, False, 500, 20, 1.0, "not_picked"),
+                            EpisodeResult(2, False, 300, 12, 1.0, "not_picked"),
+                            EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")], tmp_path / "eval" / name / "episodes.csv")
     lines = tool.failure_table(tmp_path).splitlines()
-    assert lines[0] == ("| task | variant | seed | demos | map tokens | options | episodes | success | not_picked "
-                        "| wrong_target |")
-    assert lines[2] == "| mug_in_drawer | diffuser_actor | 2 | 2 | - | keep_decision_frames | 4 | 1 (25 %) | 2 | 1 |"
+    assert lines[0] == ("| task | variant | seed | task v | demos | map tokens | options | episodes | success "
+                        "| not_picked | wrong_target |")
+    assert lines[2:] == [
+        "| mug_in_drawer | diffuser_actor | 2 | 1 | 2 | - | keep_decision_frames | 4 | 1 (25 %) | 2 | 1 |",
+        "| mug_in_drawer | diffuser_actor | 2 | ? | 2 | - | keep_decision_frames | 4 | 1 (25 %) | 2 | 1 |",
+        f"| stick_in_bin | mindmap | 0 | 1 | 2 | {stick.reconstruction.num_vertices} | - | 4 | 1 (25 %) | 2 | 1 |"]
     assert tool.main(["--cache", str(tmp_path / "nowhere")]) == 2
 
 

@@ -3,9 +3,10 @@
     python tools/failure_table.py --cache runs [--out results/failures.md]
 
 Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the run's
-config.json. One row per run (task, variant, seed, demos, map tokens: reconstruction.num_vertices, `-` for a
-policy that reads no map; options: the config.LATER_FIELDS off their default): successes, then the count of each
-failure reason any run reported.
+config.json. One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names
+the run's directory, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
+no map; options: the config.LATER_FIELDS off their default): successes, then the count of each failure reason
+any run reported.
 """
 from __future__ import annotations
 
@@ -14,8 +15,16 @@ import sys
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
-from mindmap.config import later_fields_set, load_config
+from mindmap.config import TASK_VERSIONS, later_fields_set, load_config, stage_hash
 from mindmap.evaluate import failure_counts, read_episodes_csv
+
+
+def task_version(cfg, directory: str) -> str:
+    """The task version whose eval hash ends `directory`'s name (runs made before a version bump keep theirs)."""
+    for version in range(TASK_VERSIONS.get(cfg.task.name, 1), 0, -1):
+        if directory.endswith(stage_hash(cfg, "eval", task_version=version)):
+            return str(version)
+    return "?"
 
 
 def failure_table(cache: Path) -> str:
@@ -25,13 +34,13 @@ def failure_table(cache: Path) -> str:
         episodes = read_episodes_csv(path)
         tokens = str(cfg.reconstruction.num_vertices) if "mesh" in cfg.model.inputs else "-"
         options = ", ".join(key.split(".")[1] for key in later_fields_set(cfg)) or "-"
-        runs.append((cfg.task.name, cfg.variant, cfg.seed, cfg.task.num_demos, tokens, options, len(episodes),
-                     sum(e.success for e in episodes), failure_counts(episodes)))
+        runs.append((cfg.task.name, cfg.variant, cfg.seed, task_version(cfg, path.parent.name), cfg.task.num_demos,
+                     tokens, options, len(episodes), sum(e.success for e in episodes), failure_counts(episodes)))
     columns = sorted({reason for *_, reasons in runs for reason in reasons})
-    lines = ["| task | variant | seed | demos | map tokens | options | episodes | success | " + " | ".join(columns)
-             + " |", "|---|---|---|---|---|---|---|---|" + "---|" * len(columns)]
-    for task, variant, seed, demos, tokens, options, n, wins, reasons in sorted(runs, key=lambda r: r[:6]):
-        cells = [task, variant, str(seed), str(demos), tokens, options, str(n),
+    lines = ["| task | variant | seed | task v | demos | map tokens | options | episodes | success | "
+             + " | ".join(columns) + " |", "|---|---|---|---|---|---|---|---|---|" + "---|" * len(columns)]
+    for task, variant, seed, version, demos, tokens, options, n, wins, reasons in sorted(runs, key=lambda r: r[:7]):
+        cells = [task, variant, str(seed), version, str(demos), tokens, options, str(n),
                  f"{wins} ({100 * wins / max(n, 1):.0f} %)"]
         lines.append("| " + " | ".join(cells + [str(reasons.get(c, 0)) for c in columns]) + " |")
     return "\n".join(lines) + "\n"

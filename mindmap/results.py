@@ -411,6 +411,7 @@ def plot_success(rows: list[dict], path: str | Path, variants: list[str] | None 
     import matplotlib
     matplotlib.use("Agg")  # headless: no display on CI or cluster nodes
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     table = aggregate(rows, variants, tasks)
     width = 0.8 / max(1, len(table.variants))
@@ -429,13 +430,15 @@ def plot_success(rows: list[dict], path: str | Path, variants: list[str] | None 
             high.append(100 * max(0.0, hi - rate))
             # value above the error bar, where it cannot collide with the bar or the whisker
             ax.text(x, 100 * hi + 1.5, f"{100 * rate:.0f}", ha="center", va="bottom", fontsize=7)
-        ax.bar(xs, heights, width * 0.92, yerr=[low, high], capsize=3, label=variant, color=f"C{i}")
+        ax.bar(xs, heights, width * 0.92, yerr=[low, high], capsize=3, color=f"C{i}")
     ax.set_xticks(range(len(table.tasks)), [task_title(t) for t in table.tasks])
     ax.set_xlim(-0.5, len(table.tasks) - 0.5)
     ax.set_ylim(0, 112)
     ax.set_ylabel("success rate (%)")
     ax.set_title(f"{title} (error bars: Wilson 95 % on pooled episodes)", fontsize=10)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    # explicit handles: a variant without any finished run draws no bar, and its legend entry would lose its colour
+    handles = [Patch(color=f"C{i}", label=variant) for i, variant in enumerate(table.variants)]
+    ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.grid(axis="y", alpha=0.3)
     return save_figure(fig, path)
 

@@ -70,7 +70,7 @@ def cpu(cfg):  # real results on a 2-core machine within hours
     cfg = _set(cfg, "task", num_demos=100, image_size=128, record_every=2)
     cfg = _set(cfg, "features", input_size=126, dim=64)
     # 128 map tokens: 0.11 CPU-s per step (0.34 s at 512); on mug_in_drawer with 100 demos 23/50 as at 512, the
-    # 9000-iteration stage in 28 min instead of 62 (results/paper, results/demos100; 20 demos: results/cpu_tokens)
+    # 9000-iteration stage in 28 min instead of 62 (results/paper-stride2, results/demos100; 20 demos: results/cpu_tokens)
     # every 2nd frame, plus every frame a keypose was reached on: 65 % of stick_in_bin's decision frames (55 % of
     # mug's) fell between the kept ones, and the policy failed its head scan there (results/ANALYSIS.md, session 6)
     cfg = _set(cfg, "reconstruction", num_vertices=128, sample_stride=2, keep_decision_frames=True)

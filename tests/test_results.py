@@ -202,6 +202,18 @@ def test_plot_success_writes_a_png(tmp_path):
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
 
 
+def test_plot_legend_keeps_each_variants_colour_when_one_has_no_run(tmp_path, monkeypatch):
+    from matplotlib.colors import to_hex
+    figures = []
+    monkeypatch.setattr(results, "save_figure", lambda fig, path: figures.append(fig) or Path(path))
+    results.plot_success(typed(HAND_MADE), tmp_path / "success.png", variants=["mindmap", "no_vfm", "recon_only"])
+    legend = figures[0].axes[0].get_legend()
+    labels = [text.get_text() for text in legend.get_texts()]
+    colours = [to_hex(handle.get_facecolor()) for handle in legend.legend_handles]
+    assert labels == ["mindmap", "no_vfm", "recon_only"]  # no_vfm has no run and draws no bar
+    assert len(set(colours)) == 3
+
+
 def test_cli_rewrites_table_and_plot_beside_the_csv(tmp_path, capsys):
     path = tmp_path / "ablations" / "runs.csv"
     for row in HAND_MADE:

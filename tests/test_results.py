@@ -303,12 +303,12 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     assert TASK_VERSIONS["stick_in_bin"] == 2
     runs = {f"mug-{stage_hash(mug, 'eval')}": mug, "mug-renamed": mug,  # a name no version hashes to: "?"
             f"stick-{stage_hash(stick, 'eval', task_version=1)}": stick}  # made before stick_in_bin v2
+    episodes = [EpisodeResult(0, True, 90, 8, 1.0, ""), EpisodeResult(1, False, 500, 20, 1.0, "not_picked"),
+                EpisodeResult(2, False, 300, 12, 1.0, "not_picked"), EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")]
     for name, cfg in runs.items():
         (tmp_path / "eval" / name).mkdir(parents=True)
         save_config(cfg, tmp_path / "eval" / name)
-        write_episodes_csv([EpisodeResult(0, True, 90, 8, 1.0, ""), EpisodeResult(1, False, 500, 20, 1.0, "not_picked"),
-                            EpisodeResult(2, False, 300, 12, 1.0, "not_picked"),
-                            EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")], tmp_path / "eval" / name / "episodes.csv")
+        write_episodes_csv(episodes, tmp_path / "eval" / name / "episodes.csv")
     lines = tool.failure_table(tmp_path).splitlines()
     assert lines[0] == ("| task | variant | seed | task v | demos | map tokens | options | episodes | success "
                         "| not_picked | wrong_target |")

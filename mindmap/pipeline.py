@@ -102,9 +102,12 @@ def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> 
                    git_commit=git_commit(Path(__file__).parent))
 
 
-def run_job(job: tuple[str, str]) -> dict:
-    """Launcher entry point (picklable): (config JSON, cache root) -> runs.csv row."""
-    cfg_json, root = job
+def run_job(job: tuple[str, str, str]) -> dict:
+    """Launcher entry point (picklable): (config JSON, cache root, first-stage config JSON or "") -> runs.csv row.
+    A first stage (sweep --warm-start) is trained first: the run's train.init_from is its checkpoint."""
+    cfg_json, root, first_json = job
+    if first_json:
+        train_stage(from_json(first_json), Path(root))
     return run_experiment(from_json(cfg_json), Path(root))
 
 

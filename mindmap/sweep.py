@@ -12,10 +12,11 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from mindmap.cli import add_config_arguments, entry_point, load_imports
-from mindmap.config import ConfigError, ExperimentConfig, stage_hash, to_json
+from mindmap.config import ConfigError, ExperimentConfig, from_json, stage_hash, to_json
 from mindmap.variants import build_config
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
@@ -52,6 +53,14 @@ def plan_runs(args: argparse.Namespace) -> tuple[dict, list[ExperimentConfig]]:
     return sweep, configs
 
 
+def warm_started(cfg: ExperimentConfig, iterations: int, cache: Path) -> ExperimentConfig:
+    """The second stage of the published cpu protocol: `iterations` more, starting from `cfg`'s checkpoint
+    (train.init_from: its weights only; fresh AdamW and LR schedule). The same config, so the same hash, as
+    experiments/protocol.sh's `--set train.iterations=N --set train.init_from=<cache>/train/<dir>`."""
+    from mindmap.pipeline import stage_dir
+    return replace(cfg, train=replace(cfg.train, iterations=iterations, init_from=str(stage_dir(cfg, cache, "train"))))
+
+
 def _unique(items: list[str]) -> list[str]:
     return list(dict.fromkeys(items))
 
@@ -72,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--launcher-opt", dest="launcher_options", action="append", default=[], metavar="KEY=VALUE",
                         help="slurm launcher option, repeatable: partition, timeout_min, cpus_per_task, "
                              "gpus_per_node, mem_gb, folder, cluster=local")
+    parser.add_argument("--warm-start", type=int, metavar="ITERATIONS",
+                        help="train each run in two stages, as the published cpu tables: the preset's iterations, "
+                             "then ITERATIONS more warm-started from that checkpoint (the row is the second stage)")
     parser.add_argument("--dry-run", action="store_true", help="print one line per run and exit without work")
     return parser
 
@@ -81,12 +93,18 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     load_imports(args)
     sweep, configs = plan_runs(args)
+    first_stage = {}  # a run's config -> the config of its first training stage (with --warm-start)
+    if args.warm_start is not None:
+        if args.warm_start < 1:
+            raise ConfigError(f"--warm-start {args.warm_start}: expected a positive number of iterations")
+        first_stage = {to_json(warm_started(c, args.warm_start, args.cache)): c for c in configs}
+        configs = [from_json(final) for final in first_stage]
     if args.dry_run:
         for cfg in configs:
             print(f"{cfg.task.name:15s} {cfg.variant:18s} seed={cfg.seed}  hash={stage_hash(cfg, 'eval')}")
         print(f"{len(configs)} runs ({sweep['name']}, preset {args.preset})")
         return 0
-    return execute(sweep, configs, args)
+    return execute(sweep, configs, args, first_stage)
 
 
 def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Path) -> None:
@@ -100,7 +118,8 @@ def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Pa
                               "results directory, or remove that row to rerun it here")
 
 
-def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespace) -> int:
+def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespace,
+            first_stage: dict[str, ExperimentConfig] | None = None) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
     from mindmap.launchers import make_launcher
     try:
@@ -117,9 +136,11 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
     todo = [c for c in configs if (c.task.name, c.variant, c.seed) not in done]
     print(f"{sweep_name}: {len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do")
     by_json = {to_json(c): c for c in todo}
-    jobs = [(cfg_json, str(args.cache)) for cfg_json in by_json]
+    first_stage = first_stage or {}
+    jobs = [(cfg_json, str(args.cache), to_json(first_stage[cfg_json]) if cfg_json in first_stage else "")
+            for cfg_json in by_json]
     failures, start = [], time.time()
-    for index, ((cfg_json, _), outcome) in enumerate(launcher.run(pipeline.run_job, jobs), 1):
+    for index, ((cfg_json, *_), outcome) in enumerate(launcher.run(pipeline.run_job, jobs), 1):
         cfg = by_json[cfg_json]
         if isinstance(outcome, BaseException):
             row = pipeline.failed_row(cfg, outcome)

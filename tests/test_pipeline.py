@@ -73,6 +73,24 @@ def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
 
 
 @pytest.mark.slow
+def test_warm_start_sweep_is_the_two_stage_protocol(tmp_path, cache):
+    """--warm-start N trains the preset's iterations, then N more from that checkpoint: the row's config is the
+    one experiments/protocol.sh makes with --set train.iterations=N --set train.init_from=<first checkpoint>."""
+    from mindmap.config import stage_hash
+    result = sweep(tmp_path, "--variants", "diffuser_actor", "--seeds", "0", "--warm-start", "3")
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    overrides = [TINY[i + 1] for i in range(2, len(TINY), 2)]
+    first = build_config("cube_stacking", "diffuser_actor", preset="smoke", overrides=overrides)
+    first_dir = pipeline.stage_dir(first, cache, "train")
+    second = build_config("cube_stacking", "diffuser_actor", preset="smoke",
+                          overrides=overrides + ["train.iterations=3", f"train.init_from={first_dir}"])
+    assert (first_dir / "DONE.json").is_file() and first.train.iterations == 4
+    assert (pipeline.stage_dir(second, cache, "train") / "DONE.json").is_file()
+    assert [r["config_hash"] for r in rows(tmp_path)] == [stage_hash(second, "eval")]
+    assert sweep(tmp_path, "--warm-start", "0", "--dry-run").returncode == 2
+
+
+@pytest.mark.slow
 def test_kill_mid_sweep_then_resume(tmp_path, cache):
     cmd = [sys.executable, "-m", "mindmap.sweep", "ablations", "--tasks", "cube_stacking", "--variants",
            "mindmap", "--seeds", "0", "1", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out"),

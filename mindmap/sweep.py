@@ -1,7 +1,7 @@
 """Sweep CLI: every (task, variant, seed) of a sweep definition through demos -> dataset -> train -> eval.
 
     python -m mindmap.sweep ablations --preset smoke --dry-run
-    python -m mindmap.sweep paper --preset cpu --seeds 0 1 2
+    python -m mindmap.sweep paper --preset cpu --seeds 0 1 2 --warm-start 9000   # the published protocol
 
 A sweep definition is a JSON file in experiments/ (or any path): {"variants", "tasks", "seeds"}.
 Finished runs are rows in <out>/runs.csv; a resumed sweep skips them.

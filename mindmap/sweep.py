@@ -1,7 +1,7 @@
 """Sweep CLI: every (task, variant, seed) of a sweep definition through demos -> dataset -> train -> eval.
 
     python -m mindmap.sweep ablations --preset smoke --dry-run
-    python -m mindmap.sweep paper --preset cpu --seeds 0 1 2 --warm-start 9000   # the published protocol
+    python -m mindmap.sweep paper --preset cpu --seeds 0 1 2   # the published protocol: 3000 + 9000 warm-started
 
 A sweep definition is a JSON file in experiments/ (or any path): {"variants", "tasks", "seeds"}.
 Finished runs are rows in <out>/runs.csv; a resumed sweep skips them.
@@ -16,8 +16,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from mindmap.cli import add_config_arguments, entry_point, load_imports
-from mindmap.config import ConfigError, ExperimentConfig, from_json, stage_hash, to_json
-from mindmap.variants import build_config
+from mindmap.config import ConfigError, ExperimentConfig, stage_hash, to_json
+from mindmap.variants import WARM_START_ITERATIONS, build_config
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
 
@@ -83,7 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "gpus_per_node, mem_gb, folder, cluster=local")
     parser.add_argument("--warm-start", type=int, metavar="ITERATIONS",
                         help="train each run in two stages, as the published cpu tables: the preset's iterations, "
-                             "then ITERATIONS more warm-started from that checkpoint (the row is the second stage)")
+                             "then ITERATIONS more warm-started from that checkpoint (the row is the second stage); "
+                             "default 9000 for --preset cpu (variants.WARM_START_ITERATIONS), 0 = one stage")
     parser.add_argument("--dry-run", action="store_true", help="print one line per run and exit without work")
     return parser
 
@@ -93,12 +94,17 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     load_imports(args)
     sweep, configs = plan_runs(args)
-    first_stage = {}  # a run's config -> the config of its first training stage (with --warm-start)
-    if args.warm_start is not None:
-        if args.warm_start < 1:
-            raise ConfigError(f"--warm-start {args.warm_start}: expected a positive number of iterations")
-        first_stage = {to_json(warm_started(c, args.warm_start, args.cache)): c for c in configs}
-        configs = [from_json(final) for final in first_stage]
+    warm_start = WARM_START_ITERATIONS.get(args.preset, 0) if args.warm_start is None else args.warm_start
+    if warm_start < 0:
+        raise ConfigError(f"--warm-start {warm_start}: expected a number of iterations, or 0 for one stage")
+    first_stage, planned = {}, []  # first_stage: a run's config (JSON) -> its first training stage's config
+    for cfg in configs:
+        if warm_start and not cfg.train.init_from:  # one already starting from a checkpoint is a second stage itself
+            final = warm_started(cfg, warm_start, args.cache)
+            first_stage[to_json(final)] = cfg
+            cfg = final
+        planned.append(cfg)
+    configs = planned
     if args.dry_run:
         for cfg in configs:
             print(f"{cfg.task.name:15s} {cfg.variant:18s} seed={cfg.seed}  hash={stage_hash(cfg, 'eval')}")

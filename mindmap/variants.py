@@ -85,6 +85,12 @@ def cpu(cfg):  # real results on a 2-core machine within hours
     return _set(cfg, "eval", episodes=50, integrate_every=2)  # integrate as often as demos record
 
 
+# Sweeps with these presets train in two stages by default (mindmap.sweep --warm-start): the preset's iterations,
+# then this many more warm-started from them. The cpu tables were made so: 3000 iterations stopped while the loss
+# still fell steeply, and the second stage restarts the learning-rate decay (results/ANALYSIS.md).
+WARM_START_ITERATIONS = {"cpu": 9000}
+
+
 @preset("smoke")
 def smoke(cfg):  # seconds to a few minutes: tests and a first look
     cfg = _set(cfg, "task", num_demos=2, image_size=64, record_every=2)

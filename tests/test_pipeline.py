@@ -87,7 +87,7 @@ def test_warm_start_sweep_is_the_two_stage_protocol(tmp_path, cache):
     assert (first_dir / "DONE.json").is_file() and first.train.iterations == 4
     assert (pipeline.stage_dir(second, cache, "train") / "DONE.json").is_file()
     assert [r["config_hash"] for r in rows(tmp_path)] == [stage_hash(second, "eval")]
-    assert sweep(tmp_path, "--warm-start", "0", "--dry-run").returncode == 2
+    assert sweep(tmp_path, "--warm-start", "-1", "--dry-run").returncode == 2
 
 
 @pytest.mark.slow

@@ -22,6 +22,25 @@ def test_dry_run_counts(capsys):
     assert capsys.readouterr().out.strip().splitlines()[-1].startswith("3 runs")
 
 
+def test_cpu_sweep_is_the_two_stage_protocol_by_default(capsys):
+    """--preset cpu warm-starts 9000 iterations from the preset's 3000, as experiments/protocol.sh does; a run that
+    already starts from a checkpoint (protocol.sh's own sweep step) is not warm-started twice."""
+    from pathlib import Path
+    from mindmap.config import stage_hash
+    from mindmap.pipeline import stage_dir
+    from mindmap.variants import build_config
+    first = stage_dir(build_config("mug_in_drawer", "mindmap", preset="cpu"), Path("runs"), "train")
+    protocol = ["train.iterations=9000", f"train.init_from={first}"]
+    expected = stage_hash(build_config("mug_in_drawer", "mindmap", preset="cpu", overrides=protocol), "eval")
+    one_run = ["paper", "--dry-run", "--preset", "cpu", "--tasks", "mug_in_drawer", "--variants", "mindmap", "--seeds", "0"]
+    for extra in ([], ["--warm-start", "9000"], ["--set", protocol[0], "--set", protocol[1]]):
+        assert main(one_run + extra) == 0
+        assert capsys.readouterr().out.splitlines()[0].endswith(f"hash={expected}")
+    assert main(one_run + ["--warm-start", "0"]) == 0  # one stage: the preset's 3000 iterations
+    one_stage = stage_hash(build_config("mug_in_drawer", "mindmap", preset="cpu"), "eval")
+    assert capsys.readouterr().out.splitlines()[0].endswith(f"hash={one_stage}")
+
+
 def test_dry_run_hashes_differ_per_run(capsys):
     main(["ablations", "--dry-run"])
     hashes = [line.split("hash=")[1] for line in capsys.readouterr().out.splitlines() if "hash=" in line]

@@ -97,11 +97,11 @@ def main(argv: list[str] | None = None) -> int:
     warm_start = WARM_START_ITERATIONS.get(args.preset, 0) if args.warm_start is None else args.warm_start
     if warm_start < 0:
         raise ConfigError(f"--warm-start {warm_start}: expected a number of iterations, or 0 for one stage")
-    first_stage, planned = {}, []  # first_stage: a run's config (JSON) -> its first training stage's config
+    first_stage, planned = {}, []  # first_stage: a run's config JSON -> its first training stage's config JSON
     for cfg in configs:
         if warm_start and not cfg.train.init_from:  # one already starting from a checkpoint is a second stage itself
             final = warm_started(cfg, warm_start, args.cache)
-            first_stage[to_json(final)] = cfg
+            first_stage[to_json(final)] = to_json(cfg)
             cfg = final
         planned.append(cfg)
     configs = planned
@@ -125,7 +125,7 @@ def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Pa
 
 
 def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespace,
-            first_stage: dict[str, ExperimentConfig] | None = None) -> int:
+            first_stage: dict[str, str]) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
     from mindmap.launchers import make_launcher
     try:
@@ -142,9 +142,7 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
     todo = [c for c in configs if (c.task.name, c.variant, c.seed) not in done]
     print(f"{sweep_name}: {len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do")
     by_json = {to_json(c): c for c in todo}
-    first_stage = first_stage or {}
-    jobs = [(cfg_json, str(args.cache), to_json(first_stage[cfg_json]) if cfg_json in first_stage else "")
-            for cfg_json in by_json]
+    jobs = [(cfg_json, str(args.cache), first_stage.get(cfg_json, "")) for cfg_json in by_json]
     failures, start = [], time.time()
     for index, ((cfg_json, *_), outcome) in enumerate(launcher.run(pipeline.run_job, jobs), 1):
         cfg = by_json[cfg_json]

@@ -56,7 +56,7 @@ def plan_runs(args: argparse.Namespace) -> tuple[dict, list[ExperimentConfig]]:
 def warm_started(cfg: ExperimentConfig, iterations: int, cache: Path) -> ExperimentConfig:
     """The second stage of the published cpu protocol: `iterations` more, starting from `cfg`'s checkpoint
     (train.init_from: its weights only; fresh AdamW and LR schedule). The same config, so the same hash, as
-    experiments/protocol.sh's `--set train.iterations=N --set train.init_from=<cache>/train/<dir>`."""
+    `--set train.iterations=N --set train.init_from=<cache>/train/<dir>`, which the rows before session 8 ran with."""
     from mindmap.pipeline import stage_dir
     return replace(cfg, train=replace(cfg.train, iterations=iterations, init_from=str(stage_dir(cfg, cache, "train"))))
 

@@ -75,7 +75,7 @@ def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
 @pytest.mark.slow
 def test_warm_start_sweep_is_the_two_stage_protocol(tmp_path, cache):
     """--warm-start N trains the preset's iterations, then N more from that checkpoint: the row's config is the
-    one experiments/protocol.sh makes with --set train.iterations=N --set train.init_from=<first checkpoint>."""
+    one made by hand with --set train.iterations=N --set train.init_from=<first checkpoint>."""
     from mindmap.config import stage_hash
     result = sweep(tmp_path, "--variants", "diffuser_actor", "--seeds", "0", "--warm-start", "3")
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]

@@ -23,8 +23,9 @@ def test_dry_run_counts(capsys):
 
 
 def test_cpu_sweep_is_the_two_stage_protocol_by_default(capsys):
-    """--preset cpu warm-starts 9000 iterations from the preset's 3000, as experiments/protocol.sh does; a run that
-    already starts from a checkpoint (protocol.sh's own sweep step) is not warm-started twice."""
+    """--preset cpu warm-starts 9000 iterations from the preset's 3000 (the published two-stage protocol); a run
+    that already starts from a checkpoint (as the earlier two-command protocol.sh gave one) is not warm-started
+    twice."""
     from pathlib import Path
     from mindmap.config import stage_hash
     from mindmap.pipeline import stage_dir
@@ -68,11 +69,21 @@ def test_help_documents_every_flag():
         assert flag in out
 
 
-def test_protocol_script_usage_error_exits_2():
+def test_protocol_script_is_the_cpu_sweep_for_one_run(tmp_path):
+    """experiments/protocol.sh SWEEP TASK VARIANT SEED plans the very run (same hash) the cpu sweep does."""
+    import os
     from pathlib import Path
-    script = Path(__file__).resolve().parent.parent / "experiments" / "protocol.sh"
+    root = Path(__file__).resolve().parent.parent
+    script = root / "experiments" / "protocol.sh"
     done = subprocess.run(["bash", str(script), "paper", "mug_in_drawer"], capture_output=True, text=True)
     assert done.returncode == 2 and "usage:" in done.stderr
+    env = {**os.environ, "PYTHON": sys.executable, "OUT": str(tmp_path / "out")}
+    one = subprocess.run(["bash", str(script), "paper", "mug_in_drawer", "mindmap", "0", "--dry-run"], cwd=root,
+                         env=env, capture_output=True, text=True)
+    assert one.returncode == 0, one.stderr
+    swept = run_cli("paper", "--preset", "cpu", "--tasks", "mug_in_drawer", "--variants", "mindmap", "--seeds", "0",
+                    "--dry-run")
+    assert one.stdout == swept.stdout and "hash=" in one.stdout
 
 
 def test_a_finished_row_from_another_config_is_an_error_not_a_skip(tmp_path, capsys):

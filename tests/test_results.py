@@ -370,8 +370,11 @@ def test_grasp_end_labels():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task", ["mug_in_drawer", "stick_in_bin"])
-def test_grasp_tracer_sees_the_expert_open_over_the_target_bin(task):
+# drill_in_box succeeds once the lowered drill is inside the open box and robosuite's grasp check is off, which
+# happens before the expert's hand opens: the episode ends with the closed hand still touching the drill
+@pytest.mark.parametrize("task, expected", [("mug_in_drawer", "opened_over_target"),
+                                            ("stick_in_bin", "opened_over_target"), ("drill_in_box", "held_at_end")])
+def test_grasp_tracer_sees_the_expert_open_over_the_target_bin(task, expected):
     from mindmap.evaluate import ExpertActor, run_episode
     from mindmap.sim import get_task
     from mindmap.variants import build_config
@@ -385,7 +388,7 @@ def test_grasp_tracer_sees_the_expert_open_over_the_target_bin(task):
     finally:
         env.close()
     assert result.success, result
-    assert tool.label(end) == "opened_over_target", end
+    assert tool.label(end) == expected, end
     assert end.miss_cm < 10, end  # released over the bin's inner footprint
     assert 30 < end.held_steps < result.steps, end  # grasped for the carry only
     assert tool.main(["--checkpoint", "x", "--episodes", "/nowhere.csv", "--out", "/tmp/x.md"]) == 2

@@ -1,4 +1,4 @@
-"""Where did the object go? Replays failed mug_in_drawer or stick_in_bin episodes of an evaluation and
+"""Where did the object go? Replays failed mug_in_drawer, stick_in_bin or drill_in_box episodes of an evaluation and
 says, for each, how the grasp ended: the failure reason `dropped_object` lumps an object lost while the
 gripper stayed closed with one the policy let go of in the wrong place.
 
@@ -64,7 +64,14 @@ def _stick_probe() -> TaskProbe:
                      lambda env: [(env.bin_centre[:2], np.full(2, BIN_INNER))], lambda env: 0)
 
 
-PROBES = {"mug_in_drawer": _mug_probe, "stick_in_bin": _stick_probe}
+def _drill_probe() -> TaskProbe:  # bins: the four boxes, the open one the target (the others have lids)
+    from mindmap.sim.humanoid.drill_in_box import BOX_INNER
+    return TaskProbe(lambda env: env.held(), lambda env: any(env.touching(a, env.drill) for a in ("right", "left")),
+                     lambda env: env.drill_pos(),
+                     lambda env: [(c[:2], np.full(2, BOX_INNER)) for c in env.box_centres], lambda env: env.open_index)
+
+
+PROBES = {"mug_in_drawer": _mug_probe, "stick_in_bin": _stick_probe, "drill_in_box": _drill_probe}
 
 
 @dataclass

@@ -57,18 +57,20 @@ def _mug_probe() -> TaskProbe:
                      lambda env: env.target)
 
 
+def _humanoid_probe(obj: str, bins: Callable, target: Callable) -> TaskProbe:  # GR1: either hand may hold it
+    touching = lambda env: any(env.touching(arm, getattr(env, obj)) for arm in ("right", "left"))  # noqa: E731
+    return TaskProbe(lambda env: env.held(), touching, lambda env: getattr(env, f"{obj}_pos")(), bins, target)
+
+
 def _stick_probe() -> TaskProbe:
     from mindmap.sim.humanoid.stick_in_bin import BIN_INNER
-    return TaskProbe(lambda env: env.held(), lambda env: any(env.touching(a, env.stick) for a in ("right", "left")),
-                     lambda env: env.stick_pos(),
-                     lambda env: [(env.bin_centre[:2], np.full(2, BIN_INNER))], lambda env: 0)
+    return _humanoid_probe("stick", lambda env: [(env.bin_centre[:2], np.full(2, BIN_INNER))], lambda env: 0)
 
 
 def _drill_probe() -> TaskProbe:  # bins: the four boxes, the open one the target (the others have lids)
     from mindmap.sim.humanoid.drill_in_box import BOX_INNER
-    return TaskProbe(lambda env: env.held(), lambda env: any(env.touching(a, env.drill) for a in ("right", "left")),
-                     lambda env: env.drill_pos(),
-                     lambda env: [(c[:2], np.full(2, BOX_INNER)) for c in env.box_centres], lambda env: env.open_index)
+    return _humanoid_probe("drill", lambda env: [(c[:2], np.full(2, BOX_INNER)) for c in env.box_centres],
+                           lambda env: env.open_index)
 
 
 PROBES = {"mug_in_drawer": _mug_probe, "stick_in_bin": _stick_probe, "drill_in_box": _drill_probe}

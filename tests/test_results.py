@@ -374,7 +374,7 @@ def test_grasp_end_labels():
 # happens before the expert's hand opens: the episode ends with the closed hand still touching the drill
 @pytest.mark.parametrize("task, expected", [("mug_in_drawer", "opened_over_target"),
                                             ("stick_in_bin", "opened_over_target"), ("drill_in_box", "held_at_end")])
-def test_grasp_tracer_sees_the_expert_open_over_the_target_bin(task, expected):
+def test_grasp_tracer_follows_the_expert_to_the_target_bin(task, expected):
     from mindmap.evaluate import ExpertActor, run_episode
     from mindmap.sim import get_task
     from mindmap.variants import build_config
@@ -389,7 +389,7 @@ def test_grasp_tracer_sees_the_expert_open_over_the_target_bin(task, expected):
         env.close()
     assert result.success, result
     assert tool.label(end) == expected, end
-    assert end.miss_cm < 10, end  # released over the bin's inner footprint
+    assert end.miss_cm < 10, end  # the grasp ended over the target's inner footprint
     assert 30 < end.held_steps < result.steps, end  # grasped for the carry only
     assert tool.main(["--checkpoint", "x", "--episodes", "/nowhere.csv", "--out", "/tmp/x.md"]) == 2
 

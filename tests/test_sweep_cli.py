@@ -1,6 +1,8 @@
 """The sweep CLI as a user calls it: dry runs, counts, and exit code 2 on bad input."""
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -26,7 +28,6 @@ def test_cpu_sweep_is_the_two_stage_protocol_by_default(capsys):
     """--preset cpu warm-starts 9000 iterations from the preset's 3000 (the published two-stage protocol); a run
     that already starts from a checkpoint (as the earlier two-command protocol.sh gave one) is not warm-started
     twice."""
-    from pathlib import Path
     from mindmap.config import stage_hash
     from mindmap.pipeline import stage_dir
     from mindmap.variants import build_config
@@ -71,8 +72,6 @@ def test_help_documents_every_flag():
 
 def test_protocol_script_is_the_cpu_sweep_for_one_run(tmp_path):
     """experiments/protocol.sh SWEEP TASK VARIANT SEED plans the very run (same hash) the cpu sweep does."""
-    import os
-    from pathlib import Path
     root = Path(__file__).resolve().parent.parent
     script = root / "experiments" / "protocol.sh"
     done = subprocess.run(["bash", str(script), "paper", "mug_in_drawer"], capture_output=True, text=True)

@@ -1,9 +1,11 @@
-"""How precise must a stick_in_bin grasp be? The scripted expert, with its whole pick (approach, slide in,
+"""How precise must a humanoid grasp (stick_in_bin, drill_in_box) be? The scripted expert, with its whole pick (approach, slide in,
 close, lift) shifted by a horizontal offset of R cm in one of 8 directions, on held-out seeds. The policy's
 offline grasp-keypose error is 1.2-1.3 cm median, 2 cm p90 (results/phase_check/); this says what such an
 error costs when the expert does everything else right.
 
-    .venv/bin/python results/grasp_tolerance/probe.py [base=DX_CM] R_CM [R_CM ...] > results/grasp_tolerance/stick_in_bin.md
+    .venv/bin/python results/grasp_tolerance/probe.py [task=TASK] [base=DX_CM] R_CM [R_CM ...] > results/grasp_tolerance/stick_in_bin.md
+
+task= is stick_in_bin (the default) or drill_in_box; both experts pick with HumanoidExpert.pick(arm, axis_point).
 
 base=DX_CM first shifts every pick by DX_CM along world x (to find a nominal grasp with margin both ways).
 The tables here were measured on stick_in_bin v1; v2's expert aims GRASP_BACK = 2.5 cm behind the axis, i.e.
@@ -16,7 +18,6 @@ import numpy as np
 
 from mindmap.evaluate import ExpertActor, run_episode
 from mindmap.sim import get_task
-from mindmap.sim.humanoid.stick_in_bin import StickInBinExpert
 from mindmap.variants import build_config
 
 SEEDS = range(1_000_000, 1_000_008)  # evaluation seeds; direction k * 45 deg for seed 1,000,000 + k
@@ -31,19 +32,21 @@ class OffsetActor(ExpertActor):
 
     def reset(self, seed):
         offset = self.offset(seed)
+        expert_class = type(get_task(self.env.spec.name).make_expert(self.env))
 
-        class Shifted(StickInBinExpert):
+        class Shifted(expert_class):
             def pick(self, arm, axis_point):
                 yield from super().pick(arm, axis_point + offset)
 
         self.expert = Shifted(self.env)
 
 
-cfg = build_config("stick_in_bin", preset="cpu")
-env = get_task("stick_in_bin").make_env(cfg.task)
 args = sys.argv[1:]
+task = args.pop(0).split("=")[1] if args and args[0].startswith("task=") else "stick_in_bin"
+cfg = build_config(task, preset="cpu")
+env = get_task(task).make_env(cfg.task)
 base = float(args.pop(0).split("=")[1]) / 100 if args and args[0].startswith("base=") else 0.0
-print(f"picks shifted by {base * 100:.1f} cm along world x, then by the offset\n")
+print(f"{task}: picks shifted by {base * 100:.1f} cm along world x, then by the offset\n")
 print("| offset (cm) | episodes | success | failure reasons | failed directions (deg, world: 0 = +x ahead, 90 = +y left) |\n"
       "|---|---|---|---|---|")
 for r in (float(a) for a in args):

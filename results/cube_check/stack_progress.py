@@ -1,0 +1,48 @@
+"""How far does a policy get on cube_stacking? The failure reason `dropped_object` lumps a green cube put down
+beside the red one with a blue cube lost after green was stacked. This replays evaluation episodes and records,
+per episode, whether green ever rested on red (and blue on green) ungrasped, and where each moved cube ended
+relative to the cube it belongs on (horizontal distance, cm, world frame).
+
+    .venv/bin/python results/cube_check/stack_progress.py runs/train/<cube_stacking dir> N > results/cube_check/<name>.md
+
+Seeds are the evaluation's first N (eval.seed_offset + i), with the evaluation's numerics, so each replay is
+the logged episode (the table says the replayed reason).
+"""
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+from visualize_attention import load_actor  # noqa: E402
+
+from mindmap.evaluate import run_episode  # noqa: E402
+
+checkpoint, episodes = Path(sys.argv[1]), int(sys.argv[2])
+cfg, env, actor = load_actor(checkpoint, probe=False)
+print(f"checkpoint `{checkpoint.name}`, seeds {cfg.eval.seed_offset}-{cfg.eval.seed_offset + episodes - 1}\n")
+print("| seed | reason | decisions | green ever on red | blue ever on green | green to red (cm) | blue to green (cm) |\n"
+      "|---|---|---|---|---|---|---|")
+try:
+    for i in range(episodes):
+        seed = cfg.eval.seed_offset + i
+        ever = {"green": False, "blue": False}
+
+        def track(step, base=type(actor).on_step, self=actor):
+            base(self, step)
+            free = not any(env.is_grasping(c) for c in env.cubes.values())
+            ever["green"] |= free and env._on_top("green", "red")
+            ever["blue"] |= free and env._on_top("blue", "green")
+
+        actor.on_step = track
+        result = run_episode(env, actor, seed, cfg)
+
+        def miss(upper, lower):
+            moved = np.linalg.norm(env.cube_pos(upper)[:2] - env.spawn_xy[upper]) > 0.015
+            return f"{100 * np.linalg.norm(env.cube_pos(upper)[:2] - env.cube_pos(lower)[:2]):.1f}" if moved else "not moved"
+
+        reason = "success" if result.success else result.failure_reason
+        print(f"| {seed} | {reason} | {result.decisions} | {ever['green']} | {ever['blue']} | {miss('green', 'red')} "
+              f"| {miss('blue', 'green')} |", flush=True)
+finally:
+    env.close()

@@ -23,24 +23,28 @@ cfg, env, actor = load_actor(checkpoint, probe=False)
 print(f"checkpoint `{checkpoint.name}`, seeds {cfg.eval.seed_offset}-{cfg.eval.seed_offset + episodes - 1}\n")
 print("| seed | reason | decisions | green ever on red | blue ever on green | green to red (cm) | blue to green (cm) |\n"
       "|---|---|---|---|---|---|---|")
+ever = {}  # colour -> rested on the cube below it, ungrasped, at some step of this episode
+policy_on_step = actor.on_step
+
+
+def track(step):
+    policy_on_step(step)
+    free = not env.held()
+    ever["green"] |= free and env._on_top("green", "red")
+    ever["blue"] |= free and env._on_top("blue", "green")
+
+
+def miss(upper, lower):
+    distance = 100 * np.linalg.norm(env.cube_pos(upper)[:2] - env.cube_pos(lower)[:2])
+    return f"{distance:.1f}" if env.moved(upper) else "not moved"
+
+
+actor.on_step = track
 try:
     for i in range(episodes):
         seed = cfg.eval.seed_offset + i
-        ever = {"green": False, "blue": False}
-
-        def track(step, base=type(actor).on_step, self=actor):
-            base(self, step)
-            free = not any(env.is_grasping(c) for c in env.cubes.values())
-            ever["green"] |= free and env._on_top("green", "red")
-            ever["blue"] |= free and env._on_top("blue", "green")
-
-        actor.on_step = track
+        ever.update(green=False, blue=False)
         result = run_episode(env, actor, seed, cfg)
-
-        def miss(upper, lower):
-            moved = np.linalg.norm(env.cube_pos(upper)[:2] - env.spawn_xy[upper]) > 0.015
-            return f"{100 * np.linalg.norm(env.cube_pos(upper)[:2] - env.cube_pos(lower)[:2]):.1f}" if moved else "not moved"
-
         reason = "success" if result.success else result.failure_reason
         print(f"| {seed} | {reason} | {result.decisions} | {ever['green']} | {ever['blue']} | {miss('green', 'red')} "
               f"| {miss('blue', 'green')} |", flush=True)

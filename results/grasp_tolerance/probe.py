@@ -41,15 +41,16 @@ class OffsetActor(ExpertActor):
         self.expert = Shifted(self.env)
 
 
-args = sys.argv[1:]
-task = args.pop(0).split("=")[1] if args and args[0].startswith("task=") else "stick_in_bin"
+options = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)  # task=..., base=..., in any order
+radii = [a for a in sys.argv[1:] if "=" not in a]
+task = options.get("task", "stick_in_bin")
+base = float(options.get("base", 0.0)) / 100
 cfg = build_config(task, preset="cpu")
 env = get_task(task).make_env(cfg.task)
-base = float(args.pop(0).split("=")[1]) / 100 if args and args[0].startswith("base=") else 0.0
 print(f"{task}: picks shifted by {base * 100:.1f} cm along world x, then by the offset\n")
 print("| offset (cm) | episodes | success | failure reasons | failed directions (deg, world: 0 = +x ahead, 90 = +y left) |\n"
       "|---|---|---|---|---|")
-for r in (float(a) for a in args):
+for r in (float(a) for a in radii):
     def offset(seed):
         a = np.radians(45.0 * (seed - SEEDS[0]))
         return np.array([np.cos(a) * r / 100 + base, np.sin(a) * r / 100, 0.0])

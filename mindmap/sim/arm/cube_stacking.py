@@ -59,9 +59,15 @@ class CubeStackingEnv(PandaTaskEnv):
         d = self.cube_pos(upper) - self.cube_pos(lower)
         return bool(np.linalg.norm(d[:2]) < 0.02 and abs(d[2] - 2 * HALF) < 0.01)
 
+    def held(self) -> bool:
+        return any(self.is_grasping(c) for c in self.cubes.values())
+
+    def moved(self, colour: str) -> bool:
+        """Whether the cube left its spawn place (more than 1.5 cm, horizontally)."""
+        return bool(np.linalg.norm(self.cube_pos(colour)[:2] - self.spawn_xy[colour]) > 0.015)
+
     def success(self) -> bool:
-        grasped = any(self.is_grasping(c) for c in self.cubes.values())
-        return (not grasped and self._on_top("green", "red") and self._on_top("blue", "green")
+        return (not self.held() and self._on_top("green", "red") and self._on_top("blue", "green")
                 and abs(self.cube_pos("red")[2] - (TABLE_TOP + HALF)) < 0.01)
 
     def failure_reason(self) -> str | None:
@@ -69,9 +75,9 @@ class CubeStackingEnv(PandaTaskEnv):
             return None
         if abs(self.cube_pos("red")[2] - (TABLE_TOP + HALF)) > 0.01:
             return "stack_moved"
-        if any(self.is_grasping(c) for c in self.cubes.values()):
+        if self.held():
             return "still_held"
-        moved = [c for c in ("green", "blue") if np.linalg.norm(self.cube_pos(c)[:2] - self.spawn_xy[c]) > 0.015]
+        moved = [c for c in ("green", "blue") if self.moved(c)]
         if not moved:
             return "not_picked"
         for upper, lower in (("green", "red"), ("blue", "green")):

@@ -31,14 +31,10 @@ class OffsetActor(ExpertActor):
         self.offset = offset
 
     def reset(self, seed):
-        offset = self.offset(seed)
-        expert_class = type(get_task(self.env.spec.name).make_expert(self.env))
-
-        class Shifted(expert_class):
-            def pick(self, arm, axis_point):
-                yield from super().pick(arm, axis_point + offset)
-
-        self.expert = Shifted(self.env)
+        super().reset(seed)
+        offset, pick = self.offset(seed), self.expert.pick
+        # an instance attribute wins over the class method, so the expert's own calls to self.pick are shifted
+        self.expert.pick = lambda arm, axis_point: pick(arm, axis_point + offset)
 
 
 options = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)  # task=..., base=..., in any order

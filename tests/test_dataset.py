@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mindmap.config import stage_hash
+from mindmap.config import ConfigError, stage_hash
 from mindmap.data.builder import build_dataset, is_complete, load_meta
 from mindmap.data.dataset import KeyposeDataset
 from mindmap.data.demo_file import CameraSeries, Episode, episode_filename, read_episode, write_episode
@@ -116,6 +116,22 @@ def test_no_leakage_from_the_future(tmp_path):
         np.testing.assert_array_equal(a.arrays[key][past], b.arrays[key][past])
     for key in ("mesh_xyz", "mesh_feat", "rgbd_feat"):  # the test can fail: the future does change
         assert not np.array_equal(a.arrays[key][future], b.arrays[key][future])
+
+
+def test_parallel_build_matches_one_process(demos, tmp_path, monkeypatch):
+    """Two worker processes write the same samples as one: each episode's numerics do not depend on its process."""
+    cfg = config()
+    one = KeyposeDataset(build_dataset(cfg, demos, tmp_path / "one", progress=False, workers=1), "all")
+    two_dir = build_dataset(cfg, demos, tmp_path / "two", progress=False, workers=2)
+    two = KeyposeDataset(two_dir, "all")
+    assert load_meta(two_dir)["workers"] == 2 and load_meta(two_dir)["episodes"] == [0, 1]
+    assert one.arrays.keys() == two.arrays.keys()
+    for key in one.arrays:
+        np.testing.assert_array_equal(one.arrays[key], two.arrays[key], err_msg=key)
+    monkeypatch.setenv("MINDMAP_DATASET_WORKERS", "two")
+    with pytest.raises(ConfigError, match="MINDMAP_DATASET_WORKERS"):
+        build_dataset(cfg, demos, tmp_path / "three", progress=False)
+    assert not list(tmp_path.glob("three*"))
 
 
 def test_cache_reuse_and_rebuild_after_corruption(demos, tmp_path):

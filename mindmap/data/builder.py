@@ -14,17 +14,19 @@ from __future__ import annotations
 
 import io
 import json
+import multiprocessing
 import os
 import shutil
 import time
 import zlib
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from mindmap.atomic import atomic_write_bytes
-from mindmap.config import ExperimentConfig, save_config
+from mindmap.config import ConfigError, ExperimentConfig, save_config
 from mindmap.data.demo_file import list_episodes, read_episode
 from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays
 from mindmap.features.pca import PCA, fit as fit_pca
@@ -120,9 +122,44 @@ def build_episode_samples(cfg: ExperimentConfig, builder: TokenBuilder, ep, timi
     return {k: np.stack(v).astype(np.float16) if k in FLOAT16_KEYS else np.stack(v) for k, v in samples.items()}
 
 
-def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress: bool = True) -> Path:
-    """Build (or reuse) the dataset of `cfg` from the demos in `demo_dir` into `out_dir`."""
-    out_dir = Path(out_dir)
+TIMINGS = ("extract", "integrate", "vertices", "write")
+_WORKER: dict = {}  # this process's config and TokenBuilder (set once per process by _init_worker)
+
+
+def default_workers() -> int:
+    """Processes for a dataset build: $MINDMAP_DATASET_WORKERS, else the usable cores, at most 4 (~1 GB each)."""
+    value = os.environ.get("MINDMAP_DATASET_WORKERS", "")
+    if value and not (value.isdigit() and int(value) >= 1):
+        raise ConfigError(f"MINDMAP_DATASET_WORKERS={value!r}: expected a whole number >= 1")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1  # macOS has no affinity
+    return int(value) if value else min(4, cores)
+
+
+def _init_worker(cfg: ExperimentConfig, pca: PCA | None) -> None:
+    reproducible_numerics()  # each process alike, so an episode's samples do not depend on who built it
+    _WORKER.update(cfg=cfg, builder=TokenBuilder(cfg, get_task(cfg.task.name), pca))
+
+
+def _episode_job(path: Path, partial: Path) -> tuple[int, int, dict]:
+    """Write one demo's samples into `partial` unless they are there; returns (seed, frames, timings)."""
+    timings = dict.fromkeys(TIMINGS, 0.0)
+    ep = read_episode(path)
+    target = partial / f"episode_{ep.seed:07d}.npz"
+    if not target.is_file():
+        arrays = build_episode_samples(_WORKER["cfg"], _WORKER["builder"], ep, timings)
+        t0 = time.perf_counter()
+        _save_npz(target, arrays)
+        timings["write"] += time.perf_counter() - t0
+    return ep.seed, len(ep.ego.rgb), timings
+
+
+def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress: bool = True,
+                  workers: int | None = None) -> Path:
+    """Build (or reuse) the dataset of `cfg` from the demos in `demo_dir` into `out_dir`.
+
+    Episodes are independent, so `workers` processes (default: default_workers()) build them at once; every
+    process runs one torch thread with the same numerics, so the samples are the same for any worker count."""
+    out_dir, workers = Path(out_dir), workers or default_workers()  # a bad setting fails before anything is written
     if is_complete(out_dir):
         return out_dir
     if out_dir.exists():  # corrupt or partial final directory: never trust it
@@ -135,35 +172,42 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
     demo_paths = list_episodes(demo_dir)
     if not demo_paths:
         raise FileNotFoundError(f"no demonstration files in {demo_dir}")
-    builder = TokenBuilder(cfg, spec)
-    pca = None
+    builder, pca = TokenBuilder(cfg, spec), None
     if 0 < cfg.features.dim < builder.extractor.dim:
         pca_path = partial / "pca.npz"
         pca = PCA.load(pca_path) if pca_path.is_file() else _fit_pca(cfg, builder, demo_paths)
         if not pca_path.is_file():
             pca.save(pca_path)
-        builder = TokenBuilder(cfg, spec, pca)
-    timings = dict.fromkeys(("extract", "integrate", "vertices", "write"), 0.0)
-    episodes, frames, num_samples, start = [], 0, 0, time.perf_counter()
-    for path in tqdm(demo_paths, desc=f"dataset {cfg.task.name}", disable=not progress):
-        ep = read_episode(path)
-        target = partial / f"episode_{ep.seed:07d}.npz"
-        frames += len(ep.ego.rgb)
-        if not target.is_file():
-            arrays = build_episode_samples(cfg, builder, ep, timings)
-            t0 = time.perf_counter()
-            _save_npz(target, arrays)
-            timings["write"] += time.perf_counter() - t0
-        with np.load(target) as data:
+    workers = min(workers, len(demo_paths))
+    start = time.perf_counter()
+    if workers == 1:
+        _init_worker(cfg, pca)
+        results = map(_episode_job, demo_paths, [partial] * len(demo_paths))
+    else:  # spawn, not fork: a forked torch/OpenMP runtime can hang in the child
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker, initargs=(cfg, pca))
+        results = pool.map(_episode_job, demo_paths, [partial] * len(demo_paths))
+    timings, episodes, frames = dict.fromkeys(TIMINGS, 0.0), [], 0
+    try:
+        for seed, n_frames, times in tqdm(results, total=len(demo_paths), desc=f"dataset {cfg.task.name}",
+                                          disable=not progress):
+            episodes.append(seed)
+            frames += n_frames
+            timings = {k: timings[k] + times[k] for k in TIMINGS}  # CPU seconds summed over workers
+    finally:
+        if workers > 1:
+            pool.shutdown(cancel_futures=True)
+    num_samples = 0
+    for seed in episodes:
+        with np.load(partial / f"episode_{seed:07d}.npz") as data:
             num_samples += len(data["frame"])
-        episodes.append(ep.seed)
     data_bytes = sum(p.stat().st_size for p in partial.glob("episode_*.npz"))
     wall = time.perf_counter() - start
-    meta = {"task": cfg.task.name, "feature_dim": builder.feature_dim, "num_eef": spec.num_eef,
-            "has_head": spec.has_head, "workspace": list(spec.workspace), "episodes": episodes,
+    meta = {"task": cfg.task.name, "feature_dim": pca.dim if pca is not None else builder.feature_dim,
+            "num_eef": spec.num_eef, "has_head": spec.has_head, "workspace": list(spec.workspace), "episodes": episodes,
             "num_samples": num_samples, "bytes_per_sample": data_bytes / max(num_samples, 1),
             "frames": frames, "wall_s": wall, "frames_per_s": frames / max(wall, 1e-9),
-            "timings_s": timings, "external_camera": cfg.model.external_camera}
+            "timings_s": timings, "workers": workers, "external_camera": cfg.model.external_camera}
     (partial / "meta.json").write_text(json.dumps(meta, indent=2))
     manifest = {p.name: (p.stat().st_size, _crc(p)) for p in sorted(partial.iterdir()) if p.is_file()}
     (partial / "MANIFEST.json").write_text(json.dumps(manifest, indent=1))

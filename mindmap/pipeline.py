@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from mindmap.config import ExperimentConfig, from_json, save_config, stage_hash
-from mindmap.atomic import atomic_write_text, exclusive_lock
+from mindmap.atomic import atomic_write_bytes, atomic_write_text, exclusive_lock
 
 DONE = "DONE.json"  # a stage directory is finished when this file exists
 
@@ -100,6 +100,17 @@ def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> 
                    successes=evaluation["successes"], train_time_s=round(training["wall_s"], 1),
                    eval_time_s=round(evaluation["wall_s"], 1), config_hash=stage_hash(cfg, "eval"),
                    git_commit=git_commit(Path(__file__).parent))
+
+
+def archive_episodes(cfg: ExperimentConfig, root: Path, dest: Path) -> Path:
+    """Copy a finished run's per-episode rows and config into `dest`/<eval dir name>/, so results/ keeps what
+    failure tables are made from when the cache does not survive (a fresh machine starts with none)."""
+    src = stage_dir(cfg, root, "eval")
+    target = Path(dest) / src.name
+    target.mkdir(parents=True, exist_ok=True)
+    for name in ("episodes.csv", "config.json"):
+        atomic_write_bytes(target / name, (src / name).read_bytes())
+    return target
 
 
 def run_job(job: tuple[str, str, str]) -> dict:

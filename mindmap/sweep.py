@@ -4,7 +4,7 @@
     python -m mindmap.sweep paper --preset cpu --seeds 0 1 2   # the published protocol: 3000 + 9000 warm-started
 
 A sweep definition is a JSON file in experiments/ (or any path): {"variants", "tasks", "seeds"}.
-Finished runs are rows in <out>/runs.csv; a resumed sweep skips them.
+Finished runs are rows in <out>/runs.csv (their per-episode rows in <out>/episodes/); a resumed sweep skips them.
 """
 from __future__ import annotations
 
@@ -151,6 +151,7 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
             failures.append(row)
         else:
             row = outcome
+            pipeline.archive_episodes(cfg, args.cache, out / "episodes")  # before the row: a kill leaves no row without its episodes
         results.append_run(csv_path, row)
         elapsed = time.time() - start
         print(f"[{index}/{len(todo)}] {cfg.task.name} {cfg.variant} seed={cfg.seed}: {row['status']} "

@@ -62,6 +62,10 @@ def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
     assert len(list((cache / "demos").iterdir())) == 1  # demos shared by both variants
     for stage in ("train", "eval"):
         assert len([p for p in (cache / stage).iterdir() if p.is_dir()]) == 2
+    archived = sorted(p.name for p in (out / "episodes").iterdir())  # results/ keeps the per-episode rows
+    assert archived == sorted(p.name for p in (cache / "eval").iterdir() if p.is_dir())
+    assert all((out / "episodes" / name / "episodes.csv").read_bytes() == (cache / "eval" / name / "episodes.csv").read_bytes()
+               for name in archived)
     ckpt = next((cache / "train").iterdir())
     for name in ("best.pt", "last.pt", "config.json"):
         assert (ckpt / name).is_file()

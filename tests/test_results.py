@@ -305,18 +305,22 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
             f"stick-{stage_hash(stick, 'eval', task_version=1)}": stick}  # made before stick_in_bin v2
     episodes = [EpisodeResult(0, True, 90, 8, 1.0, ""), EpisodeResult(1, False, 500, 20, 1.0, "not_picked"),
                 EpisodeResult(2, False, 300, 12, 1.0, "not_picked"), EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")]
+    cache, results = tmp_path / "cache", tmp_path / "results"
+    homes = {"mug-renamed": [results / "paper" / "episodes"],  # only a sweep's copy survives: still counted
+             f"stick-{stage_hash(stick, 'eval', task_version=1)}": [cache / "eval", results / "paper" / "episodes"]}
     for name, cfg in runs.items():
-        (tmp_path / "eval" / name).mkdir(parents=True)
-        save_config(cfg, tmp_path / "eval" / name)
-        write_episodes_csv(episodes, tmp_path / "eval" / name / "episodes.csv")
-    lines = tool.failure_table(tmp_path).splitlines()
+        for home in homes.get(name, [cache / "eval"]):  # a run in the cache and in results/ is one row
+            (home / name).mkdir(parents=True)
+            save_config(cfg, home / name)
+            write_episodes_csv(episodes, home / name / "episodes.csv")
+    lines = tool.failure_table(cache, results).splitlines()
     assert lines[0] == ("| task | variant | seed | task v | demos | map tokens | options | episodes | success "
                         "| not_picked | wrong_target |")
     assert lines[2:] == [
         "| mug_in_drawer | diffuser_actor | 2 | 1 | 2 | - | keep_decision_frames | 4 | 1 (25 %) | 2 | 1 |",
         "| mug_in_drawer | diffuser_actor | 2 | ? | 2 | - | keep_decision_frames | 4 | 1 (25 %) | 2 | 1 |",
         f"| stick_in_bin | mindmap | 0 | 1 | 2 | {stick.reconstruction.num_vertices} | - | 4 | 1 (25 %) | 2 | 1 |"]
-    assert tool.main(["--cache", str(tmp_path / "nowhere")]) == 2
+    assert tool.main(["--cache", str(tmp_path / "nowhere"), "--results", str(tmp_path / "nowhere")]) == 2
 
 
 # ---------------------------------------------------------------- tools/sampler_check.py

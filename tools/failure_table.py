@@ -1,9 +1,9 @@
-"""Failure reasons per evaluation run in a sweep cache, as a markdown table (for results/ANALYSIS.md).
+"""Failure reasons per evaluation run, as a markdown table (for results/ANALYSIS.md).
 
-    python tools/failure_table.py --cache runs [--out results/failures.md]
+    python tools/failure_table.py [--cache runs] [--results results] [--out results/failures.md]
 
-Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the run's
-config.json. One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names
+Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the copies sweeps keep in
+<results>/*/episodes/*/episodes.csv, each with the run's config.json beside it; a run found in both is counted once. One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names
 the run's directory, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
 no map; options: the config.LATER_FIELDS off their default): successes, then the count of each failure reason
 any run reported.
@@ -27,9 +27,17 @@ def task_version(cfg, directory: str) -> str:
     return "?"
 
 
-def failure_table(cache: Path) -> str:
+def episode_files(cache: Path, results: Path | None = None) -> list[Path]:
+    """Each run's episodes.csv, the cache's copy first; one per run directory name (task-variant-seed-hash)."""
+    found = {}
+    for path in list(cache.glob("eval/*/episodes.csv")) + (list(results.glob("*/episodes/*/episodes.csv")) if results else []):
+        found.setdefault(path.parent.name, path)
+    return sorted(found.values(), key=lambda p: p.parent.name)
+
+
+def failure_table(cache: Path, results: Path | None = None) -> str:
     runs = []
-    for path in sorted(cache.glob("eval/*/episodes.csv")):
+    for path in episode_files(cache, results):
         cfg = load_config(path.parent)
         episodes = read_episodes_csv(path)
         tokens = str(cfg.reconstruction.num_vertices) if "mesh" in cfg.model.inputs else "-"
@@ -49,12 +57,14 @@ def failure_table(cache: Path) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cache", type=Path, default=Path("runs"))
+    parser.add_argument("--results", type=Path, default=Path("results"), help="where sweeps copy episodes.csv")
     parser.add_argument("--out", type=Path, help="also write the table here")
     args = parser.parse_args(argv)
-    if not (args.cache / "eval").is_dir():
-        print(f"--cache {args.cache}: no eval/ folder (expected a sweep cache such as runs/)", file=sys.stderr)
+    if not episode_files(args.cache, args.results):
+        print(f"no episodes.csv under --cache {args.cache}/eval/ or --results {args.results}/*/episodes/ "
+              "(expected a sweep cache such as runs/, or a results folder written by a sweep)", file=sys.stderr)
         return 2
-    table = failure_table(args.cache)
+    table = failure_table(args.cache, args.results)
     if args.out:
         atomic_write_text(args.out, table)
     print(table, end="")

@@ -151,7 +151,8 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
             failures.append(row)
         else:
             row = outcome
-            pipeline.archive_episodes(cfg, args.cache, out / "episodes")  # before the row: a kill leaves no row without its episodes
+            # before the row is written, so a kill never leaves a row without its episodes
+            pipeline.archive_episodes(cfg, args.cache, out / "episodes")
         results.append_run(csv_path, row)
         elapsed = time.time() - start
         print(f"[{index}/{len(todo)}] {cfg.task.name} {cfg.variant} seed={cfg.seed}: {row['status']} "

@@ -2,9 +2,10 @@
 
     python tools/failure_table.py [--cache runs] [--results results] [--out results/failures.md]
 
-Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the copies sweeps keep in
-<results>/*/episodes/*/episodes.csv, each with the run's config.json beside it; a run found in both is counted once. One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names
-the run's directory, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
+Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the copies sweeps keep
+in <results>/*/episodes/*/episodes.csv, each with the run's config.json beside it; a run found in both counts once.
+One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names the run's
+directory, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
 no map; options: the config.LATER_FIELDS off their default): successes, then the count of each failure reason
 any run reported.
 """
@@ -30,7 +31,8 @@ def task_version(cfg, directory: str) -> str:
 def episode_files(cache: Path, results: Path | None = None) -> list[Path]:
     """Each run's episodes.csv, the cache's copy first; one per run directory name (task-variant-seed-hash)."""
     found = {}
-    for path in list(cache.glob("eval/*/episodes.csv")) + (list(results.glob("*/episodes/*/episodes.csv")) if results else []):
+    archived = sorted(results.glob("*/episodes/*/episodes.csv")) if results else []
+    for path in sorted(cache.glob("eval/*/episodes.csv")) + archived:
         found.setdefault(path.parent.name, path)
     return sorted(found.values(), key=lambda p: p.parent.name)
 

@@ -31,57 +31,79 @@ def _save_skipped(out_dir: Path, skipped: dict[str, str]) -> None:
     os.replace(tmp, out_dir / "skipped.json")
 
 
-def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None = None,
-                   progress: bool = True) -> list[Path]:
-    """Make sure `out_dir` holds `num` (default cfg.task.num_demos) successful demos; return their paths."""
-    from tqdm import tqdm
+_ENV: dict = {}  # this process's task environment, built on its first episode
 
-    from mindmap.data.demo_file import episode_filename, episode_from_record, write_episode
+
+def _demo_job(job: tuple[ExperimentConfig, int, Path]):
+    """(seed, episode or None, failure reason or None) for one (config, seed, file) job; None, None when the
+    file is already there."""
+    from mindmap.data.demo_file import episode_from_record
     from mindmap.sim import get_task
     from mindmap.sim.executor import run_expert_episode
+    cfg, seed, path = job
+    if path.exists():
+        return seed, None, None
+    spec = get_task(cfg.task.name)
+    if "env" not in _ENV:
+        _ENV["env"] = spec.make_env(cfg.task)  # built lazily: a fully resumed run never starts MuJoCo
+    env = _ENV["env"]
+    try:
+        env.reset(seed)
+        rec = run_expert_episode(env, spec.make_expert(env), cfg.task, record=True)
+    except Exception as err:  # a physics blow-up on one seed must not end a long run
+        env.close()
+        del _ENV["env"]
+        return seed, None, f"error: {type(err).__name__}: {err}"[:200]
+    if not rec.success:
+        return seed, None, rec.failure_reason or "failed"
+    return seed, episode_from_record(rec, spec.num_eef, spec.has_head), None
+
+
+def _close_env() -> None:
+    if "env" in _ENV:
+        _ENV.pop("env").close()
+
+
+def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None = None,
+                   progress: bool = True, workers: int | None = None) -> list[Path]:
+    """Make sure `out_dir` holds `num` (default cfg.task.num_demos) successful demos; return their paths.
+
+    `workers` processes (default: mindmap.parallel.default_workers()) run seeds at once; results are taken in
+    seed order and only the first `num` successes are written, so the demo set is the one a single process makes."""
+    from tqdm import tqdm
+
+    from mindmap.data.demo_file import episode_filename, write_episode
+    from mindmap.parallel import default_workers, episode_pool, in_order
 
     out_dir = Path(out_dir)
+    workers = workers or default_workers()  # a bad setting fails before anything is written
     out_dir.mkdir(parents=True, exist_ok=True)
     num = cfg.task.num_demos if num is None else int(num)
-    spec = get_task(cfg.task.name)
     skipped = _load_skipped(out_dir)
+    seeds = [seed for seed in range(cfg.task.demo_seed_offset, cfg.task.demo_seed_offset + MAX_ATTEMPT_FACTOR * num + 10)
+             if str(seed) not in skipped]
     done: list[Path] = []
-    env = None
     bar = tqdm(total=num, desc=f"demos {cfg.task.name}", unit="demo", disable=not progress)
+    pool = episode_pool(workers)
     try:
-        for i in range(MAX_ATTEMPT_FACTOR * num + 10):
-            if len(done) >= num:
-                break
-            seed = cfg.task.demo_seed_offset + i
-            path = out_dir / episode_filename(seed)
-            if path.exists():
-                done.append(path)
-                bar.update(1)
-                continue
-            if str(seed) in skipped:
-                continue
-            if env is None:
-                env = spec.make_env(cfg.task)  # built lazily: a fully resumed run never starts MuJoCo
-            try:
-                env.reset(seed)
-                rec = run_expert_episode(env, spec.make_expert(env), cfg.task, record=True)
-                reason = None if rec.success else (rec.failure_reason or "failed")
-            except Exception as err:  # a physics blow-up on one seed must not end a long run
-                reason = f"error: {type(err).__name__}: {err}"[:200]
-                env.close()
-                env = None
+        jobs = ((cfg, seed, out_dir / episode_filename(seed)) for seed in seeds)
+        for seed, episode, reason in in_order(pool, _demo_job, jobs, workers):
             if reason is not None:
                 skipped[str(seed)] = reason
                 _save_skipped(out_dir, skipped)
                 bar.set_postfix(skipped=len(skipped))
                 continue
-            write_episode(path, episode_from_record(rec, spec.num_eef, spec.has_head))
+            path = out_dir / episode_filename(seed)
+            if episode is not None:
+                write_episode(path, episode)
             done.append(path)
             bar.update(1)
+            if len(done) >= num:
+                break
     finally:
         bar.close()
-        if env is not None:
-            env.close()
+        pool.shutdown(cancel_futures=True)  # seeds run ahead of the num-th success are dropped unwritten
+        _close_env()
     if len(done) < num:
         raise RuntimeError(f"{cfg.task.name}: only {len(done)} of {num} demos after "
                            f"{MAX_ATTEMPT_FACTOR * num + 10} seeds ({len(skipped)} failed, see skipped.json)")

@@ -128,8 +128,8 @@ def test_parallel_build_matches_one_process(demos, tmp_path, monkeypatch):
     assert one.arrays.keys() == two.arrays.keys()
     for key in one.arrays:
         np.testing.assert_array_equal(one.arrays[key], two.arrays[key], err_msg=key)
-    monkeypatch.setenv("MINDMAP_DATASET_WORKERS", "two")
-    with pytest.raises(ConfigError, match="MINDMAP_DATASET_WORKERS"):
+    monkeypatch.setenv("MINDMAP_WORKERS", "two")
+    with pytest.raises(ConfigError, match="MINDMAP_WORKERS"):
         build_dataset(cfg, demos, tmp_path / "three", progress=False)
     assert not list(tmp_path.glob("three*"))
 

@@ -20,7 +20,7 @@ def demo_set(request, tmp_path_factory):
     # smoke preset: 2 demos at 64 px; sparse periodic frames keep the test short (keypose frames stay)
     cfg = build_config(task=request.param, preset="smoke", overrides=["task.record_every=12"])
     out = tmp_path_factory.mktemp(request.param)
-    return cfg, out, generate_demos(cfg, out, progress=False)
+    return cfg, out, generate_demos(cfg, out, progress=False, workers=2)
 
 
 def test_demo_set_reloads_with_schema(demo_set):
@@ -63,6 +63,25 @@ def test_resume_does_not_redo(demo_set):
     stamps = [p.stat().st_mtime_ns for p in paths]
     again = generate_demos(cfg, out, progress=False)  # finished seeds: no simulator is even built
     assert again == paths and [p.stat().st_mtime_ns for p in again] == stamps
+
+
+def test_two_workers_make_the_demos_one_process_makes(demo_set, tmp_path):
+    """The fixture's demos came from two worker processes; one process records the same seeds, bit for bit."""
+    from dataclasses import fields
+    from mindmap.data.demo_file import list_episodes, read_episode
+    from mindmap.demos import generate_demos
+    cfg, out, paths = demo_set
+    if cfg.task.name != "mug_in_drawer":
+        pytest.skip("one task is enough: the demo loop is the same for all")
+    again = generate_demos(cfg, tmp_path, progress=False, workers=1)
+    assert [p.name for p in again] == [p.name for p in paths] and list_episodes(tmp_path) == again
+    for mine, theirs in zip(again, paths):
+        a, b = read_episode(mine), read_episode(theirs)
+        for f in fields(a):
+            x, y = getattr(a, f.name), getattr(b, f.name)
+            for name in ([g.name for g in fields(x)] if f.name in ("ego", "external") else [None]):
+                np.testing.assert_array_equal(getattr(x, name) if name else x, getattr(y, name) if name else y,
+                                              err_msg=f"{mine.name} {f.name} {name or ''}")
 
 
 def _project(frame, point):

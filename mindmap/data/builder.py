@@ -14,22 +14,21 @@ from __future__ import annotations
 
 import io
 import json
-import multiprocessing
 import os
 import shutil
 import time
 import zlib
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from mindmap.atomic import atomic_write_bytes
-from mindmap.config import ConfigError, ExperimentConfig, save_config
+from mindmap.config import ExperimentConfig, save_config
 from mindmap.data.demo_file import list_episodes, read_episode
 from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays
 from mindmap.features.pca import PCA, fit as fit_pca
+from mindmap.parallel import default_workers, episode_pool, in_order
 from mindmap.reproducible import reproducible_numerics
 from mindmap.sim import get_task
 
@@ -126,22 +125,14 @@ TIMINGS = ("extract", "integrate", "vertices", "write")
 _WORKER: dict = {}  # this process's config and TokenBuilder (set once per process by _init_worker)
 
 
-def default_workers() -> int:
-    """Processes for a dataset build: $MINDMAP_DATASET_WORKERS, else the usable cores, at most 4 (~1 GB each)."""
-    value = os.environ.get("MINDMAP_DATASET_WORKERS", "")
-    if value and not (value.isdigit() and int(value) >= 1):
-        raise ConfigError(f"MINDMAP_DATASET_WORKERS={value!r}: expected a whole number >= 1")
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1  # macOS has no affinity
-    return int(value) if value else min(4, cores)
-
-
 def _init_worker(cfg: ExperimentConfig, pca: PCA | None) -> None:
     reproducible_numerics()  # each process alike, so an episode's samples do not depend on who built it
     _WORKER.update(cfg=cfg, builder=TokenBuilder(cfg, get_task(cfg.task.name), pca))
 
 
-def _episode_job(path: Path, partial: Path) -> tuple[int, int, dict]:
-    """Write one demo's samples into `partial` unless they are there; returns (seed, frames, timings)."""
+def _episode_job(job: tuple[Path, Path]) -> tuple[int, int, dict]:
+    """Write one demo's samples into the partial directory unless they are there; returns (seed, frames, timings)."""
+    path, partial = job
     timings = dict.fromkeys(TIMINGS, 0.0)
     ep = read_episode(path)
     target = partial / f"episode_{ep.seed:07d}.npz"
@@ -157,8 +148,8 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
                   workers: int | None = None) -> Path:
     """Build (or reuse) the dataset of `cfg` from the demos in `demo_dir` into `out_dir`.
 
-    Episodes are independent, so `workers` processes (default: default_workers()) build them at once; every
-    process runs one torch thread with the same numerics, so the samples are the same for any worker count."""
+    Episodes are independent, so `workers` processes (default: mindmap.parallel.default_workers()) build them at
+    once, with the same samples for any worker count."""
     out_dir, workers = Path(out_dir), workers or default_workers()  # a bad setting fails before anything is written
     if is_complete(out_dir):
         return out_dir
@@ -180,23 +171,17 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
             pca.save(pca_path)
     workers = min(workers, len(demo_paths))
     start = time.perf_counter()
-    if workers == 1:
-        _init_worker(cfg, pca)
-        results = map(_episode_job, demo_paths, [partial] * len(demo_paths))
-    else:  # spawn, not fork: a forked torch/OpenMP runtime can hang in the child
-        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_worker, initargs=(cfg, pca))
-        results = pool.map(_episode_job, demo_paths, [partial] * len(demo_paths))
+    pool = episode_pool(workers, _init_worker, (cfg, pca))
     timings, episodes, frames = dict.fromkeys(TIMINGS, 0.0), [], 0
     try:
+        results = in_order(pool, _episode_job, ((path, partial) for path in demo_paths), workers)
         for seed, n_frames, times in tqdm(results, total=len(demo_paths), desc=f"dataset {cfg.task.name}",
                                           disable=not progress):
             episodes.append(seed)
             frames += n_frames
             timings = {k: timings[k] + times[k] for k in TIMINGS}  # CPU seconds summed over workers
     finally:
-        if workers > 1:
-            pool.shutdown(cancel_futures=True)
+        pool.shutdown(cancel_futures=True)
     num_samples = 0
     for seed in episodes:
         with np.load(partial / f"episode_{seed:07d}.npz") as data:

@@ -119,12 +119,14 @@ def test_no_leakage_from_the_future(tmp_path):
 
 
 def test_parallel_build_matches_one_process(demos, tmp_path, monkeypatch):
-    """Two worker processes write the same samples as one: each episode's numerics do not depend on its process."""
-    cfg = config()
-    one = KeyposeDataset(build_dataset(cfg, demos, tmp_path / "one", progress=False, workers=1), "all")
+    """Two worker processes fit the same PCA and write the same samples as one: an episode's numerics do not
+    depend on its process."""
+    cfg = config(**{"features.extractor": "dinov2_vits14", "features.dim": 4})
+    one_dir = build_dataset(cfg, demos, tmp_path / "one", progress=False, workers=1)
     two_dir = build_dataset(cfg, demos, tmp_path / "two", progress=False, workers=2)
-    two = KeyposeDataset(two_dir, "all")
+    one, two = KeyposeDataset(one_dir, "all"), KeyposeDataset(two_dir, "all")
     assert load_meta(two_dir)["workers"] == 2 and load_meta(two_dir)["episodes"] == [0, 1]
+    assert (one_dir / "pca.npz").read_bytes() == (two_dir / "pca.npz").read_bytes()
     assert one.arrays.keys() == two.arrays.keys()
     for key in one.arrays:
         np.testing.assert_array_equal(one.arrays[key], two.arrays[key], err_msg=key)

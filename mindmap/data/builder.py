@@ -27,6 +27,7 @@ from mindmap.atomic import atomic_write_bytes
 from mindmap.config import ExperimentConfig, save_config
 from mindmap.data.demo_file import list_episodes, read_episode
 from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays
+from mindmap.features import make_extractor
 from mindmap.features.pca import PCA, fit as fit_pca
 from mindmap.parallel import default_workers, episode_pool, in_order
 from mindmap.reproducible import reproducible_numerics
@@ -65,16 +66,12 @@ def split_episodes(seeds: list[int], val_fraction: float) -> tuple[list[int], li
     return seeds[:len(seeds) - n_val], seeds[len(seeds) - n_val:]
 
 
-def _fit_pca(cfg: ExperimentConfig, builder: TokenBuilder, demo_paths: list[Path]) -> PCA:
+def _fit_pca(cfg: ExperimentConfig, pool, workers: int, demo_paths: list[Path]) -> PCA:
     """PCA on ego frames of training episodes only (every 4th frame: enough rows, a quarter of the cost)."""
-    train_seeds, _ = split_episodes([read_episode(p).seed for p in demo_paths], cfg.train.val_fraction)
-    rows = []
-    for path in demo_paths:
-        ep = read_episode(path)
-        if ep.seed in train_seeds:
-            feats = builder.extractor.extract(ep.ego.rgb[::4])
-            rows.append(feats.reshape(-1, feats.shape[-1]))
-    return fit_pca(np.concatenate(rows), cfg.features.dim)
+    seeds = [read_episode(p).seed for p in demo_paths]
+    train_seeds, _ = split_episodes(seeds, cfg.train.val_fraction)
+    train_paths = [path for path, seed in zip(demo_paths, seeds) if seed in train_seeds]
+    return fit_pca(np.concatenate(list(in_order(pool, _pca_rows_job, train_paths, workers))), cfg.features.dim)
 
 
 def build_episode_samples(cfg: ExperimentConfig, builder: TokenBuilder, ep, timings: dict) -> dict:
@@ -122,17 +119,28 @@ def build_episode_samples(cfg: ExperimentConfig, builder: TokenBuilder, ep, timi
 
 
 TIMINGS = ("extract", "integrate", "vertices", "write")
-_WORKER: dict = {}  # this process's config and TokenBuilder (set once per process by _init_worker)
+_WORKER: dict = {}  # this process's config and TokenBuilders, without and with the PCA
 
 
-def _init_worker(cfg: ExperimentConfig, pca: PCA | None) -> None:
+def _init_worker(cfg: ExperimentConfig) -> None:
     reproducible_numerics()  # each process alike, so an episode's samples do not depend on who built it
-    _WORKER.update(cfg=cfg, builder=TokenBuilder(cfg, get_task(cfg.task.name), pca))
+    _WORKER.clear()  # a single-process build runs here, in a process that may have built another dataset
+    _WORKER.update(cfg=cfg, plain=TokenBuilder(cfg, get_task(cfg.task.name)))
 
 
-def _episode_job(job: tuple[Path, Path]) -> tuple[int, int, dict]:
+def _pca_rows_job(path: Path) -> np.ndarray:
+    """The full-width features of every 4th ego frame of one demo, (pixels, C)."""
+    feats = _WORKER["plain"].extractor.extract(read_episode(path).ego.rgb[::4])
+    return feats.reshape(-1, feats.shape[-1])
+
+
+def _episode_job(job: tuple[Path, Path, Path | None]) -> tuple[int, int, dict]:
     """Write one demo's samples into the partial directory unless they are there; returns (seed, frames, timings)."""
-    path, partial = job
+    path, partial, pca_path = job
+    if "builder" not in _WORKER:  # the PCA exists once the episodes start
+        cfg = _WORKER["cfg"]
+        _WORKER["builder"] = (TokenBuilder(cfg, get_task(cfg.task.name), PCA.load(pca_path)) if pca_path
+                              else _WORKER["plain"])
     timings = dict.fromkeys(TIMINGS, 0.0)
     ep = read_episode(path)
     target = partial / f"episode_{ep.seed:07d}.npz"
@@ -163,18 +171,19 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
     demo_paths = list_episodes(demo_dir)
     if not demo_paths:
         raise FileNotFoundError(f"no demonstration files in {demo_dir}")
-    builder, pca = TokenBuilder(cfg, spec), None
-    if 0 < cfg.features.dim < builder.extractor.dim:
-        pca_path = partial / "pca.npz"
-        pca = PCA.load(pca_path) if pca_path.is_file() else _fit_pca(cfg, builder, demo_paths)
-        if not pca_path.is_file():
-            pca.save(pca_path)
+    extractor_dim = make_extractor(cfg.features).dim
+    pca_path = partial / "pca.npz" if 0 < cfg.features.dim < extractor_dim else None
     workers = min(workers, len(demo_paths))
-    start = time.perf_counter()
-    pool = episode_pool(workers, _init_worker, (cfg, pca))
-    timings, episodes, frames = dict.fromkeys(TIMINGS, 0.0), [], 0
+    pool = episode_pool(workers, _init_worker, (cfg,))
+    timings, episodes, frames, fit_s = dict.fromkeys(TIMINGS, 0.0), [], 0, 0.0
     try:
-        results = in_order(pool, _episode_job, ((path, partial) for path in demo_paths), workers)
+        if pca_path and not pca_path.is_file():  # a resumed build reuses the PCA its episodes were made with
+            t0 = time.perf_counter()
+            _fit_pca(cfg, pool, workers, demo_paths).save(pca_path)
+            fit_s = time.perf_counter() - t0
+        start = time.perf_counter()
+        jobs = ((path, partial, pca_path) for path in demo_paths)
+        results = in_order(pool, _episode_job, jobs, workers)
         for seed, n_frames, times in tqdm(results, total=len(demo_paths), desc=f"dataset {cfg.task.name}",
                                           disable=not progress):
             episodes.append(seed)
@@ -188,11 +197,11 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
             num_samples += len(data["frame"])
     data_bytes = sum(p.stat().st_size for p in partial.glob("episode_*.npz"))
     wall = time.perf_counter() - start
-    meta = {"task": cfg.task.name, "feature_dim": pca.dim if pca is not None else builder.feature_dim,
+    meta = {"task": cfg.task.name, "feature_dim": cfg.features.dim if pca_path else extractor_dim,
             "num_eef": spec.num_eef, "has_head": spec.has_head, "workspace": list(spec.workspace), "episodes": episodes,
             "num_samples": num_samples, "bytes_per_sample": data_bytes / max(num_samples, 1),
             "frames": frames, "wall_s": wall, "frames_per_s": frames / max(wall, 1e-9),
-            "timings_s": timings, "workers": workers, "external_camera": cfg.model.external_camera}
+            "timings_s": timings, "pca_fit_s": fit_s, "workers": workers, "external_camera": cfg.model.external_camera}
     (partial / "meta.json").write_text(json.dumps(meta, indent=2))
     manifest = {p.name: (p.stat().st_size, _crc(p)) for p in sorted(partial.iterdir()) if p.is_file()}
     (partial / "MANIFEST.json").write_text(json.dumps(manifest, indent=1))

@@ -80,8 +80,8 @@ def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None =
     out_dir.mkdir(parents=True, exist_ok=True)
     num = cfg.task.num_demos if num is None else int(num)
     skipped = _load_skipped(out_dir)
-    seeds = [seed for seed in range(cfg.task.demo_seed_offset, cfg.task.demo_seed_offset + MAX_ATTEMPT_FACTOR * num + 10)
-             if str(seed) not in skipped]
+    first = cfg.task.demo_seed_offset
+    seeds = [s for s in range(first, first + MAX_ATTEMPT_FACTOR * num + 10) if str(s) not in skipped]
     done: list[Path] = []
     bar = tqdm(total=num, desc=f"demos {cfg.task.name}", unit="demo", disable=not progress)
     pool = episode_pool(workers)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mindmap.data.demo_file import (CAMERA_FIELDS, SCHEMA_VERSION, CameraSeries, Episode, episode_filename,
-                                    list_episodes, read_episode, write_episode)
+                                    list_episodes, read_episode, read_seed, write_episode)
 
 
 def _camera(t, h, rng):
@@ -75,3 +75,9 @@ def test_demos_cli_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("error: ") for line in err)
     assert not out.exists()
+
+
+def test_read_seed_is_the_episodes_seed(tmp_path):
+    ep = _episode(seed=42)
+    write_episode(tmp_path / "renamed.h5", ep)  # the attribute counts, not the file name
+    assert read_seed(tmp_path / "renamed.h5") == read_episode(tmp_path / "renamed.h5").seed == ep.seed

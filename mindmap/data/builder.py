@@ -25,7 +25,7 @@ from tqdm import tqdm
 
 from mindmap.atomic import atomic_write_bytes
 from mindmap.config import ExperimentConfig, save_config
-from mindmap.data.demo_file import list_episodes, read_episode
+from mindmap.data.demo_file import list_episodes, read_episode, read_seed
 from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays
 from mindmap.features import make_extractor
 from mindmap.features.pca import PCA, fit as fit_pca
@@ -68,7 +68,7 @@ def split_episodes(seeds: list[int], val_fraction: float) -> tuple[list[int], li
 
 def _fit_pca(cfg: ExperimentConfig, pool, workers: int, demo_paths: list[Path]) -> PCA:
     """PCA on ego frames of training episodes only (every 4th frame: enough rows, a quarter of the cost)."""
-    seeds = [read_episode(p).seed for p in demo_paths]
+    seeds = [read_seed(p) for p in demo_paths]
     train_seeds, _ = split_episodes(seeds, cfg.train.val_fraction)
     train_paths = [path for path, seed in zip(demo_paths, seeds) if seed in train_seeds]
     return fit_pca(np.concatenate(list(in_order(pool, _pca_rows_job, train_paths, workers))), cfg.features.dim)

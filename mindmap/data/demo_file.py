@@ -147,6 +147,13 @@ def _read_camera(group) -> CameraSeries:
     return CameraSeries(**{name: group[name][()] for name in CAMERA_FIELDS})
 
 
+def read_seed(path: str | Path) -> int:
+    """An episode file's seed, from its attributes alone (read_episode decompresses every frame)."""
+    import h5py
+    with h5py.File(path, "r") as f:
+        return int(f.attrs["seed"])
+
+
 def read_episode(path: str | Path) -> Episode:
     import h5py
     with h5py.File(path, "r") as f:

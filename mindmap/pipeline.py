@@ -79,6 +79,7 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
 
 def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
     from mindmap.evaluate import evaluate, failure_counts
+    from mindmap.results import git_commit
     out = stage_dir(cfg, root, "eval")
     if not (out / DONE).is_file():
         checkpoint = train_stage(cfg, root, progress)
@@ -87,7 +88,8 @@ def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict
         results = evaluate(cfg, "policy", checkpoint, out_csv=out / "episodes.csv", progress=progress,
                            resume=True)  # a killed evaluation keeps its finished episodes
         _write_json(out / DONE, {"wall_s": sum(r.wall_s for r in results), "episodes": len(results),
-                                 "successes": sum(r.success for r in results), "failures": failure_counts(results)})
+                                 "successes": sum(r.success for r in results), "failures": failure_counts(results),
+                                 "git_commit": git_commit(Path(__file__).parent)})
     return json.loads((out / DONE).read_text())
 
 
@@ -99,7 +101,8 @@ def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> 
     return run_row(cfg.task.name, cfg.variant, cfg.seed, episodes=evaluation["episodes"],
                    successes=evaluation["successes"], train_time_s=round(training["wall_s"], 1),
                    eval_time_s=round(evaluation["wall_s"], 1), config_hash=stage_hash(cfg, "eval"),
-                   git_commit=git_commit(Path(__file__).parent))
+                   # the commit the evaluation ran on, also when another sweep reuses the cached run
+                   git_commit=evaluation.get("git_commit") or git_commit(Path(__file__).parent))
 
 
 def archive_episodes(cfg: ExperimentConfig, root: Path, dest: Path) -> Path:

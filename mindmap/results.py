@@ -60,13 +60,15 @@ def run_row(task: str, variant: str, seed: int, *, episodes: int | None = None, 
 
 
 def git_commit(cwd: str | Path | None = None) -> str:
-    """Short hash of HEAD with "-dirty" when the tree has changes; "unknown" outside a git checkout."""
+    """Short hash of HEAD with "-dirty" when tracked files outside results/ have changes (the rows a sweep
+    writes there do not make the code dirty); "unknown" outside a git checkout."""
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=cwd, capture_output=True,
                               text=True, timeout=10)
         if head.returncode != 0:
             return "unknown"
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd,
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ":/",
+                                ":(top,exclude)results"], cwd=cwd,
                                capture_output=True, text=True, timeout=10).stdout.strip()
         return head.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.TimeoutExpired):

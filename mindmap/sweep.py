@@ -4,7 +4,8 @@
     python -m mindmap.sweep paper --preset cpu --seeds 0 1 2   # the published protocol: 3000 + 9000 warm-started
 
 A sweep definition is a JSON file in experiments/ (or any path): {"variants", "tasks", "seeds"}.
-Finished runs are rows in <out>/runs.csv (their per-episode rows in <out>/episodes/); a resumed sweep skips them.
+Finished runs are rows in <out>/runs.csv (their per-episode rows in <out>/episodes/); a resumed sweep skips them,
+and takes a run another sweep in results/ finished with the same config hash (its row and episodes) instead of rerunning it.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from mindmap.cli import add_config_arguments, entry_point, load_imports
+from mindmap.atomic import atomic_write_bytes
 from mindmap.config import ConfigError, ExperimentConfig, stage_hash, to_json
 from mindmap.variants import WARM_START_ITERATIONS, build_config
 
@@ -124,6 +126,45 @@ def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Pa
                               "results directory, or remove that row to rerun it here")
 
 
+def published_runs(out: Path) -> dict[str, tuple[dict, Path]]:
+    """config hash -> (ok row, its results directory) over the sibling sweeps' runs.csv beside `out`: a run of
+    the same config finished by another sweep (the same hash means the same config, as in the cache)."""
+    from mindmap import results
+    found = {}
+    for csv_path in sorted(Path(out).resolve().parent.glob("*/runs.csv")):
+        if csv_path.parent == Path(out).resolve():
+            continue
+        try:
+            rows = results.read_runs(csv_path)
+        except ValueError as err:  # someone else's file: not ours to judge, and no reason to stop this sweep
+            print(f"not reusing runs from {csv_path}: {err}", file=sys.stderr)
+            continue
+        for row in rows:
+            if row["status"] == "ok" and row["config_hash"]:
+                found.setdefault(row["config_hash"], (row, csv_path.parent))
+    return found
+
+
+def reuse_published(todo: list[ExperimentConfig], out: Path, cache: Path) -> list[ExperimentConfig]:
+    """Copy into `out` the rows (and archived episodes) that another sweep already has for these configs;
+    returns the configs still to run. Without an archive a row is not taken: no row goes without its episodes."""
+    from mindmap import pipeline, results
+    published, left = published_runs(out), []
+    for cfg in todo:
+        row, source = published.get(stage_hash(cfg, "eval"), (None, None))
+        name = pipeline.stage_dir(cfg, cache, "eval").name
+        if row is None or not (source / "episodes" / name / "episodes.csv").is_file():
+            left.append(cfg)
+            continue
+        target = out / "episodes" / name
+        target.mkdir(parents=True, exist_ok=True)
+        for file in (source / "episodes" / name).iterdir():
+            atomic_write_bytes(target / file.name, file.read_bytes())
+        results.append_run(out / "runs.csv", row)
+        print(f"{cfg.task.name} {cfg.variant} seed={cfg.seed}: reused from {source} (same config hash)")
+    return left
+
+
 def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespace,
             first_stage: dict[str, str]) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
@@ -139,7 +180,7 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
     done = results.finished_keys(csv_path)
     check_same_configs(configs, done, csv_path)
     out.mkdir(parents=True, exist_ok=True)
-    todo = [c for c in configs if (c.task.name, c.variant, c.seed) not in done]
+    todo = reuse_published([c for c in configs if (c.task.name, c.variant, c.seed) not in done], out, args.cache)
     print(f"{sweep_name}: {len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do")
     by_json = {to_json(c): c for c in todo}
     jobs = [(cfg_json, str(args.cache), first_stage.get(cfg_json, "")) for cfg_json in by_json]

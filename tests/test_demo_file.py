@@ -3,8 +3,8 @@ import h5py
 import numpy as np
 import pytest
 
-from mindmap.data.demo_file import (CAMERA_FIELDS, SCHEMA_VERSION, CameraSeries, Episode, episode_filename,
-                                    list_episodes, read_episode, read_seed, write_episode)
+from mindmap.data.demo_file import (CAMERA_FIELDS, SCHEMA_VERSION, CameraSeries, Episode, episode_differences,
+                                    episode_filename, list_episodes, read_episode, read_seed, write_episode)
 
 
 def _camera(t, h, rng):
@@ -81,3 +81,15 @@ def test_read_seed_is_the_episodes_seed(tmp_path):
     ep = _episode(seed=42)
     write_episode(tmp_path / "renamed.h5", ep)  # the attribute counts, not the file name
     assert read_seed(tmp_path / "renamed.h5") == read_episode(tmp_path / "renamed.h5").seed == ep.seed
+
+
+def test_episode_differences_names_each_changed_field(tmp_path):
+    ep = _episode()
+    same = read_episode(write_episode(tmp_path / "a.h5", ep))
+    assert episode_differences(ep, same) == []
+    same.ego.depth[2, 3, 4] += 0.001  # one pixel
+    same.kp_phase[1] = "reach"
+    assert episode_differences(ep, same) == ["ego.depth", "kp_phase"]
+    no_external = _episode()
+    no_external.external = None
+    assert "external" in episode_differences(ep, no_external)

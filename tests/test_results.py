@@ -413,3 +413,21 @@ def test_plot_training_draws_a_warm_started_stage_after_its_parent(tmp_path):
     assert tool.warm_start_offset(first) == 0
     assert tool.warm_start_offset(second) == 3000
     assert tool.main([str(first), "--labels", "a", "b", "--out", str(tmp_path / "x.png")]) == 2
+
+
+def test_git_commit_is_dirty_for_code_changes_but_not_for_results(tmp_path):
+    import subprocess
+    from mindmap.results import git_commit
+    (tmp_path / "results").mkdir()
+    (tmp_path / "code.py").write_text("x = 1\n")
+    (tmp_path / "results" / "runs.csv").write_text("task\n")
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-C", str(tmp_path)]
+    subprocess.run(git + ["init", "-q"], check=True)
+    subprocess.run(git + ["add", "."], check=True)
+    subprocess.run(git + ["commit", "-qm", "first"], check=True)
+    head = git_commit(tmp_path)
+    assert len(head) >= 7 and not head.endswith("-dirty")
+    (tmp_path / "results" / "runs.csv").write_text("task\nmug\n")  # a sweep wrote a row
+    assert git_commit(tmp_path) == head
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert git_commit(tmp_path) == head + "-dirty"

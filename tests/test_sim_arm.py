@@ -67,8 +67,7 @@ def test_resume_does_not_redo(demo_set):
 
 def test_two_workers_make_the_demos_one_process_makes(demo_set, tmp_path):
     """The fixture's demos came from two worker processes; one process records the same seeds, bit for bit."""
-    from dataclasses import fields
-    from mindmap.data.demo_file import list_episodes, read_episode
+    from mindmap.data.demo_file import episode_differences, list_episodes, read_episode
     from mindmap.demos import generate_demos
     cfg, out, paths = demo_set
     if cfg.task.name != "mug_in_drawer":
@@ -76,12 +75,7 @@ def test_two_workers_make_the_demos_one_process_makes(demo_set, tmp_path):
     again = generate_demos(cfg, tmp_path, progress=False, workers=1)
     assert [p.name for p in again] == [p.name for p in paths] and list_episodes(tmp_path) == again
     for mine, theirs in zip(again, paths):
-        a, b = read_episode(mine), read_episode(theirs)
-        for f in fields(a):
-            x, y = getattr(a, f.name), getattr(b, f.name)
-            for name in ([g.name for g in fields(x)] if f.name in ("ego", "external") else [None]):
-                np.testing.assert_array_equal(getattr(x, name) if name else x, getattr(y, name) if name else y,
-                                              err_msg=f"{mine.name} {f.name} {name or ''}")
+        assert episode_differences(read_episode(mine), read_episode(theirs)) == [], mine.name
 
 
 def _project(frame, point):

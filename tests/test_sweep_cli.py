@@ -102,3 +102,33 @@ def test_a_finished_row_from_another_config_is_an_error_not_a_skip(tmp_path, cap
     same = stage_hash(build_config("cube_stacking", "mindmap", 0, preset="smoke"), "eval")
     append_run(csv_path, run_row("cube_stacking", "mindmap", 0, episodes=2, successes=1, config_hash=same, **times))
     assert main(run) == 0 and "1 already finished, 0 to do" in capsys.readouterr().out
+
+
+def test_a_run_another_sweep_finished_is_reused_with_its_episodes(tmp_path, capsys):
+    """The ablations' mindmap rows are the paper sweep's runs (same config hash): taken, not rerun."""
+    from mindmap.config import stage_hash
+    from mindmap.pipeline import stage_dir
+    from mindmap.results import append_run, read_runs, run_row
+    from mindmap.sweep import reuse_published
+    from mindmap.variants import build_config
+    paper, ablations, cache = tmp_path / "results" / "paper", tmp_path / "results" / "ablations", tmp_path / "cache"
+    cfg = build_config("cube_stacking", "mindmap", 0, preset="smoke")
+    other = build_config("cube_stacking", "mindmap", 1, preset="smoke")
+    name = stage_dir(cfg, cache, "eval").name
+    append_run(paper / "runs.csv", run_row("cube_stacking", "mindmap", 0, episodes=2, successes=1, train_time_s=1.0,
+                                           eval_time_s=1.0, config_hash=stage_hash(cfg, "eval"), git_commit="abc1234"))
+    append_run(paper / "runs.csv", run_row("cube_stacking", "mindmap", 1, episodes=2, successes=0, train_time_s=1.0,
+                                           eval_time_s=1.0, config_hash=stage_hash(other, "eval")))
+    (paper / "episodes" / name).mkdir(parents=True)
+    (paper / "episodes" / name / "episodes.csv").write_text("seed,success\n1,1\n2,0\n")
+    (paper / "episodes" / name / "config.json").write_text("{}")
+    (tmp_path / "results" / "notes").mkdir()
+    (tmp_path / "results" / "notes" / "runs.csv").write_text("task,variant,seed\n")  # not a runs.csv: skipped
+    assert reuse_published([cfg, other], ablations, cache) == [other]  # seed 1 has no archived episodes
+    assert read_runs(ablations / "runs.csv") == read_runs(paper / "runs.csv")[:1]
+    assert (ablations / "episodes" / name / "episodes.csv").read_text() == "seed,success\n1,1\n2,0\n"
+    captured = capsys.readouterr()
+    assert "reused from" in captured.out and "not reusing runs from" in captured.err
+    run = ["ablations", "--preset", "smoke", "--tasks", "cube_stacking", "--variants", "mindmap", "--seeds", "0",
+           "--out", str(ablations), "--cache", str(cache)]
+    assert main(run) == 0 and "1 already finished, 0 to do" in capsys.readouterr().out

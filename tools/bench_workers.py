@@ -20,19 +20,15 @@ import numpy as np
 
 from mindmap.config import from_json
 from mindmap.data.builder import build_dataset, load_meta
-from mindmap.data.demo_file import list_episodes, read_episode
+from mindmap.data.demo_file import episode_differences, list_episodes, read_episode
 from mindmap.demos import generate_demos
 from mindmap.variants import build_config
 
 
 def same_demos(a: Path, b: Path) -> bool:
-    def arrays(path):
-        ep = read_episode(path)
-        cams = [getattr(ep, c) for c in ("ego", "external")]
-        return [v for v in vars(ep).values() if isinstance(v, np.ndarray)] + [v for c in cams for v in vars(c).values()]
     pairs = list(zip(list_episodes(a), list_episodes(b)))
     return len(pairs) == len(list_episodes(a)) == len(list_episodes(b)) and all(
-        p.name == q.name and all(np.array_equal(x, y) for x, y in zip(arrays(p), arrays(q))) for p, q in pairs)
+        p.name == q.name and not episode_differences(read_episode(p), read_episode(q)) for p, q in pairs)
 
 
 def same_datasets(a: Path, b: Path) -> bool:

@@ -23,7 +23,7 @@ plus one whenever a keypose is reached. Optional /keyposes/phase (K,) strings la
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +82,22 @@ class Episode:
     @property
     def num_keyposes(self) -> int:
         return len(self.reached_frame)
+
+
+def episode_differences(a: Episode, b: Episode) -> list[str]:
+    """The fields where two episodes differ, camera fields as "ego.depth"; empty when they are bit-identical."""
+    def flat(ep: Episode) -> dict:
+        out = {}
+        for f in fields(ep):
+            value = getattr(ep, f.name)
+            if isinstance(value, CameraSeries):
+                out.update({f"{f.name}.{g.name}": getattr(value, g.name) for g in fields(value)})
+            else:
+                out[f.name] = value
+        return out
+    x, y = flat(a), flat(b)
+    return [k for k in sorted(x.keys() | y.keys())
+            if k not in x or k not in y or not np.array_equal(np.asarray(x[k]), np.asarray(y[k]))]
 
 
 def episode_from_record(rec, num_eef: int, has_head: bool) -> Episode:

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from mindmap.config import ExperimentConfig
-from mindmap.features import feature_pixel_centres, make_extractor
+from mindmap.features import FeatureExtractor, feature_pixel_centres, make_extractor
 from mindmap.features.pca import PCA
 from mindmap.policy.geometry import quat_to_rot6d
 from mindmap.reconstruction import FeatureTSDF, sample_vertices
@@ -72,9 +72,10 @@ def history_indices(reached_frame: np.ndarray, t: int, k: int) -> tuple[np.ndarr
 class TokenBuilder:
     """Feature extraction, the per-episode FeatureTSDF and token assembly for one run config."""
 
-    def __init__(self, cfg: ExperimentConfig, spec: TaskSpec, pca: PCA | None = None):
+    def __init__(self, cfg: ExperimentConfig, spec: TaskSpec, pca: PCA | None = None,
+                 extractor: FeatureExtractor | None = None):
         self.cfg, self.spec, self.pca = cfg, spec, pca
-        self.extractor = make_extractor(cfg.features)
+        self.extractor = extractor or make_extractor(cfg.features)  # pass one to share a loaded model
         self.feature_dim = pca.dim if pca is not None else self.extractor.dim
         self.recon = FeatureTSDF(cfg.reconstruction, feature_dim=self.feature_dim, workspace=spec.workspace)
 

@@ -431,3 +431,46 @@ def test_git_commit_is_dirty_for_code_changes_but_not_for_results(tmp_path):
     assert git_commit(tmp_path) == head
     (tmp_path / "code.py").write_text("x = 2\n")
     assert git_commit(tmp_path) == head + "-dirty"
+
+
+# ---------------------------------------------------------------- tools/feature_stability.py
+
+def test_feature_stability_measures_how_far_blending_smooths_map_features():
+    """A static synthetic table seen from four poses, every frame a decision: with the colours the same in every
+    frame no voxel's feature changes; with new colours each frame, EMA voxels change less than overwritten ones."""
+    from dataclasses import replace
+    import numpy as np
+    from mindmap.data.demo_file import CameraSeries, Episode
+    from mindmap.data.tokens import TokenBuilder
+    from mindmap.reconstruction.synthetic import intrinsics_matrix, orbit_poses, render, table_scene
+    from mindmap.sim import get_task
+    from mindmap.variants import build_config
+    spec = importlib.util.spec_from_file_location("feature_stability", ROOT / "tools" / "feature_stability.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    k, poses, scene = intrinsics_matrix(56, 56), orbit_poses(4, radius=0.5, height=0.4), table_scene()
+    depth = np.stack([render(scene, k, pose, 56, 56)[0] for pose in poses])
+    task = replace(get_task("mug_in_drawer"), workspace=(-1.0, -1.0, -0.1, 1.0, 1.0, 1.0))
+    cfg = build_config("mug_in_drawer", "no_vfm", 0, preset="smoke")  # raw RGB features: colour is the feature
+
+    def changes(rgb):
+        cam = CameraSeries(rgb=rgb, depth=depth, intrinsics=np.stack([k] * 4), cam_to_world=np.stack(poses),
+                           robot_mask=np.zeros(depth.shape, bool), cue_mask=np.zeros(depth.shape, bool))
+        z = np.zeros((4, 1, 3), np.float32)
+        ep = Episode(task="mug_in_drawer", seed=0, success=True, num_eef=1, has_head=False, ego=cam, external=None,
+                     eef_pos=z, eef_quat=np.zeros((4, 1, 4), np.float32), closedness=z[..., 0], head_yaw=z[:, 0, 0],
+                     step=np.arange(4), kp_pos=z, kp_quat=np.zeros((4, 1, 4), np.float32), kp_closedness=z[..., 0],
+                     kp_head_yaw=z[:, 0, 0], reached_frame=np.arange(4))
+        plain = TokenBuilder(cfg, task)
+        blended = replace(cfg, reconstruction=replace(cfg.reconstruction, blend_alpha=0.1))
+        builders = {"overwrite": plain, "ema": TokenBuilder(blended, task, extractor=plain.extractor)}
+        return tool.decision_changes(builders, ep, 500, np.random.default_rng(0))
+
+    rng = np.random.default_rng(1)
+    surface = np.stack([render(scene, k, pose, 56, 56)[1] for pose in poses]) + 1  # 0: no hit
+    painted = changes(rng.integers(40, 220, (surface.max() + 1, 3), dtype=np.uint8)[surface])  # colour per surface
+    lit = np.broadcast_to(rng.integers(40, 220, (4, 1, 1, 3), dtype=np.uint8), (4, 56, 56, 3))
+    noisy = changes(np.ascontiguousarray(lit))  # the whole scene another colour in every frame
+    assert all(len(v) > 100 for v in painted.values())
+    assert painted["overwrite"].mean() < 0.2 * noisy["overwrite"].mean()  # the view, not the surface, moved it
+    assert noisy["ema"].mean() < 0.5 * noisy["overwrite"].mean()

@@ -16,8 +16,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.atomic import atomic_write_bytes
+from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, stage_hash, to_json
 from mindmap.variants import WARM_START_ITERATIONS, build_config
 

@@ -27,6 +27,7 @@ from mindmap.atomic import atomic_write_bytes
 from mindmap.config import ExperimentConfig, save_config
 from mindmap.data.demo_file import list_episodes, read_episode, read_seed
 from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays
+from mindmap.features import make_extractor
 from mindmap.features.pca import PCA, fit as fit_pca
 from mindmap.parallel import default_workers, episode_pool, in_order
 from mindmap.reproducible import reproducible_numerics
@@ -127,10 +128,6 @@ def _init_worker(cfg: ExperimentConfig) -> None:
     _WORKER.update(cfg=cfg, plain=TokenBuilder(cfg, get_task(cfg.task.name)))
 
 
-def _extractor_dim() -> int:
-    return _WORKER["plain"].extractor.dim
-
-
 def _pca_rows_job(path: Path) -> np.ndarray:
     """The full-width features of every 4th ego frame of one demo, (pixels, C)."""
     feats = _WORKER["plain"].extractor.extract(read_episode(path).ego.rgb[::4])
@@ -174,12 +171,13 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
     demo_paths = list_episodes(demo_dir)
     if not demo_paths:
         raise FileNotFoundError(f"no demonstration files in {demo_dir}")
+    # here, not in a worker: a bad features config then fails with its own message, not a broken pool's
+    extractor_dim = make_extractor(cfg.features).dim
+    pca_path = partial / "pca.npz" if 0 < cfg.features.dim < extractor_dim else None
     workers = min(workers, len(demo_paths))
     pool = episode_pool(workers, _init_worker, (cfg,))
     timings, episodes, frames, fit_s = dict.fromkeys(TIMINGS, 0.0), [], 0, 0.0
     try:
-        extractor_dim = pool.submit(_extractor_dim).result()  # from a worker: the main process loads no model
-        pca_path = partial / "pca.npz" if 0 < cfg.features.dim < extractor_dim else None
         if pca_path and not pca_path.is_file():  # a resumed build reuses the PCA its episodes were made with
             t0 = time.perf_counter()
             _fit_pca(cfg, pool, workers, demo_paths).save(pca_path)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
+from functools import lru_cache
 from pathlib import Path
 
 from mindmap.config import ExperimentConfig, from_json, save_config, stage_hash
@@ -77,9 +78,16 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
     return out
 
 
+@lru_cache(maxsize=1)
+def loaded_commit() -> str:
+    """results.git_commit() when this process first asked: a job asks as it starts, so later commits made while it
+    runs (its code is already imported) do not relabel its rows."""
+    from mindmap.results import git_commit
+    return git_commit(Path(__file__).parent)
+
+
 def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
     from mindmap.evaluate import evaluate, failure_counts
-    from mindmap.results import git_commit
     out = stage_dir(cfg, root, "eval")
     if not (out / DONE).is_file():
         checkpoint = train_stage(cfg, root, progress)
@@ -89,7 +97,7 @@ def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict
                            resume=True)  # a killed evaluation keeps its finished episodes
         _write_json(out / DONE, {"wall_s": sum(r.wall_s for r in results), "episodes": len(results),
                                  "successes": sum(r.success for r in results), "failures": failure_counts(results),
-                                 "git_commit": git_commit(Path(__file__).parent)})
+                                 "git_commit": loaded_commit()})
     return json.loads((out / DONE).read_text())
 
 
@@ -120,6 +128,7 @@ def run_job(job: tuple[str, str, str]) -> dict:
     """Launcher entry point (picklable): (config JSON, cache root, first-stage config JSON or "") -> runs.csv row.
     A first stage (sweep --warm-start) is trained first: the run's train.init_from is its checkpoint."""
     cfg_json, root, first_json = job
+    loaded_commit()  # the code this job runs is the tree as it starts
     if first_json:
         train_stage(from_json(first_json), Path(root))
     return run_experiment(from_json(cfg_json), Path(root))

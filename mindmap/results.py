@@ -283,7 +283,8 @@ def aggregate(rows: list[dict], variants: list[str] | None = None, tasks: list[s
 
     The average of a variant is the mean of its task means over the tasks that have data; its
     spread is the sample std over seeds of the per-seed average across those tasks (seeds present
-    in every such task), and its Wilson interval pools all the variant's episodes. Variant and task
+    in every such task), and its Wilson interval pools all the variant's episodes when every such task has the
+    same number of them (else the pooled rate is not the mean of task means, and the average has no interval). Variant and task
     order come from the given lists, else from first appearance in `rows`. Later rows with the same
     (task, variant, seed) replace earlier ones, as in runs.csv.
     """
@@ -312,8 +313,9 @@ def aggregate(rows: list[dict], variants: list[str] | None = None, tasks: list[s
 
 def _average_cell(cells: list[Cell]) -> tuple[Cell, int]:
     present = [c for c in cells if c.has_data]
-    average = Cell(successes=sum(c.successes for c in present), episodes=sum(c.episodes for c in present),
-                   failed=sum(c.failed for c in cells))
+    average = Cell(failed=sum(c.failed for c in cells))
+    if len({c.episodes for c in present}) == 1:  # only then is the pooled rate the mean of the task means
+        average.successes, average.episodes = sum(c.successes for c in present), sum(c.episodes for c in present)
     if present:
         common = set.intersection(*(set(c.seed_rates) for c in present))
         # per-seed averages give the seed spread; the reported mean is the mean of task means
@@ -344,8 +346,9 @@ def format_cell(cell: Cell, note: str = "") -> str:
     text = f"{percent(mean)} %"
     if cell.spread is not None:
         text += f" ± {percent(cell.spread)}"
-    lo, hi = cell.wilson
-    text += f" [{percent(lo)}-{percent(hi)}]"
+    if cell.wilson is not None:  # an average over tasks with unequal episode counts has none
+        lo, hi = cell.wilson
+        text += f" [{percent(lo)}-{percent(hi)}]"
     return text + note
 
 
@@ -372,7 +375,8 @@ def _legend(table: Table) -> str:
     episodes = sorted({n for c in table.cells.values() for n in c.seed_episodes.values()})
     counts = (f" Seeds per cell: {_span(seeds)}; episodes per seed: {_span(episodes)}." if seeds else "")
     return ("Cells: mean success over seeds ± sample std over seeds (omitted with one seed) "
-            f"[95 % Wilson interval on the pooled episodes]; average = mean of the task means; "
+            f"[95 % Wilson interval on the pooled episodes]; average = mean of the task means (its interval only "
+            f"when every task has as many episodes); "
             f"{MISSING} = no finished run.{counts}")
 
 

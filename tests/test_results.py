@@ -163,6 +163,8 @@ def test_aggregate_means_spreads_and_order():
     mug = table.cells[("mindmap", "mug_in_drawer")]
     assert mug.mean == pytest.approx(0.9) and mug.spread is None  # one seed: no spread
     assert table.average["mindmap"].mean == pytest.approx(0.7)  # mean of task means, not pooled 19/30
+    assert table.average["mindmap"].wilson is None  # 20 and 10 episodes: pooling them is no interval for 0.7
+    assert "[" not in results.format_cell(table.average["mindmap"])
     assert table.average_tasks == {"mindmap": 2, "recon_only": 1}
     assert table.cells[("recon_only", "mug_in_drawer")].failed == 1
     assert not table.cells[("recon_only", "mug_in_drawer")].has_data
@@ -184,7 +186,7 @@ def test_table_md_cells_missing_and_failed(tmp_path):
     text = path.read_text()
     lines = text.splitlines()
     assert lines[0] == "| variant | average | Cube Stacking | Mug in Drawer |"
-    assert lines[2].startswith("| mindmap | 70 % [")  # one common seed: no spread on the average
+    assert lines[2].startswith("| mindmap | 70 % |")  # one common seed: no spread; 20 and 10 episodes: no interval
     assert "| 50 % ± 14 [30-70] | 90 % [60-98] |" in lines[2]
     assert lines[3] == "| recon_only | 20 % [6-51] (1/2 tasks) | 20 % [6-51] | – (1 failed) |"
     assert "Failed runs: 1" in text and "- recon_only / mug_in_drawer / seed 0: RuntimeError: out of memory" in text

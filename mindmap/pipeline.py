@@ -78,6 +78,9 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
     return out
 
 
+ARCHIVED_FILES = ("episodes.csv", "config.json")  # what results/<sweep>/episodes/<run>/ keeps of a run
+
+
 @lru_cache(maxsize=1)
 def loaded_commit() -> str:
     """results.git_commit() when this process first asked: a job asks as it starts, so later commits made while it
@@ -103,23 +106,27 @@ def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict
 
 def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
     """All four stages of one run; returns its runs.csv row."""
-    from mindmap.results import git_commit, run_row
+    from mindmap.results import run_row
     evaluation = eval_stage(cfg, root, progress)
     training = json.loads((stage_dir(cfg, root, "train") / DONE).read_text())
     return run_row(cfg.task.name, cfg.variant, cfg.seed, episodes=evaluation["episodes"],
                    successes=evaluation["successes"], train_time_s=round(training["wall_s"], 1),
                    eval_time_s=round(evaluation["wall_s"], 1), config_hash=stage_hash(cfg, "eval"),
                    # the commit the evaluation ran on, also when another sweep reuses the cached run
-                   git_commit=evaluation.get("git_commit") or git_commit(Path(__file__).parent))
+                   git_commit=evaluation.get("git_commit") or loaded_commit())
 
 
 def archive_episodes(cfg: ExperimentConfig, root: Path, dest: Path) -> Path:
     """Copy a finished run's per-episode rows and config into `dest`/<eval dir name>/, so results/ keeps what
     failure tables are made from when the cache does not survive (a fresh machine starts with none)."""
     src = stage_dir(cfg, root, "eval")
-    target = Path(dest) / src.name
+    return copy_run_files(src, Path(dest) / src.name)
+
+
+def copy_run_files(src: Path, target: Path) -> Path:
+    """Copy a run's episodes.csv and config.json from `src` (an eval stage or an archive of one) into `target`."""
     target.mkdir(parents=True, exist_ok=True)
-    for name in ("episodes.csv", "config.json"):
+    for name in ARCHIVED_FILES:
         atomic_write_bytes(target / name, (src / name).read_bytes())
     return target
 
@@ -135,6 +142,6 @@ def run_job(job: tuple[str, str, str]) -> dict:
 
 
 def failed_row(cfg: ExperimentConfig, error: BaseException) -> dict:
-    from mindmap.results import git_commit, run_row
+    from mindmap.results import run_row
     return run_row(cfg.task.name, cfg.variant, cfg.seed, config_hash=stage_hash(cfg, "eval"),
-                   git_commit=git_commit(Path(__file__).parent), error=error)
+                   git_commit=loaded_commit(), error=error)

@@ -16,7 +16,6 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from mindmap.atomic import atomic_write_bytes
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, stage_hash, to_json
 from mindmap.variants import WARM_START_ITERATIONS, build_config
@@ -130,9 +129,9 @@ def published_runs(out: Path) -> dict[str, tuple[dict, Path]]:
     """config hash -> (ok row, its results directory) over the sibling sweeps' runs.csv beside `out`: a run of
     the same config finished by another sweep (the same hash means the same config, as in the cache)."""
     from mindmap import results
-    found = {}
-    for csv_path in sorted(Path(out).resolve().parent.glob("*/runs.csv")):
-        if csv_path.parent == Path(out).resolve():
+    found, own = {}, Path(out).resolve()
+    for csv_path in sorted(own.parent.glob("*/runs.csv")):
+        if csv_path.parent == own:
             continue
         try:
             rows = results.read_runs(csv_path)
@@ -156,10 +155,7 @@ def reuse_published(todo: list[ExperimentConfig], out: Path, cache: Path) -> lis
         if row is None or not (source / "episodes" / name / "episodes.csv").is_file():
             left.append(cfg)
             continue
-        target = out / "episodes" / name
-        target.mkdir(parents=True, exist_ok=True)
-        for file in (source / "episodes" / name).iterdir():
-            atomic_write_bytes(target / file.name, file.read_bytes())
+        pipeline.copy_run_files(source / "episodes" / name, out / "episodes" / name)
         results.append_run(out / "runs.csv", row)
         print(f"{cfg.task.name} {cfg.variant} seed={cfg.seed}: reused from {source} (same config hash)")
     return left
@@ -169,6 +165,7 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
             first_stage: dict[str, str]) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
     from mindmap.launchers import make_launcher
+    pipeline.loaded_commit()  # rows this process writes (failed runs included) carry the tree as it starts
     try:
         launcher = make_launcher(args.launcher, jobs=args.jobs, options=args.launcher_options)
     except ValueError as err:  # a bad launcher option is a usage error: exit 2 before anything is written

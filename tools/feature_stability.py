@@ -22,6 +22,7 @@ from mindmap.data.demo_file import list_episodes, read_episode
 from mindmap.data.tokens import TokenBuilder
 from mindmap.features.pca import PCA
 from mindmap.reproducible import reproducible_numerics
+from mindmap.sim import get_task
 from mindmap.variants import build_config
 
 
@@ -79,7 +80,7 @@ def main(argv=None) -> None:
     base = build_config(task, "mindmap", 0, preset="cpu")
     alpha = build_config(task, "feature_blending", 0, preset="cpu").reconstruction.blend_alpha
     pca = PCA.load(args.pca)
-    first = TokenBuilder(base, _spec(task), pca)
+    first = TokenBuilder(base, get_task(task), pca)
     blended = replace(base, reconstruction=replace(base.reconstruction, blend_alpha=alpha))
     builders = {"overwrite (alpha 1.0)": first,
                 f"EMA (alpha {alpha})": TokenBuilder(blended, first.spec, pca, first.extractor)}
@@ -102,11 +103,6 @@ def main(argv=None) -> None:
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(args.out, text)
-
-
-def _spec(task: str):
-    from mindmap.sim import get_task
-    return get_task(task)
 
 
 if __name__ == "__main__":

@@ -439,7 +439,8 @@ def test_git_commit_is_dirty_for_code_changes_but_not_for_results(tmp_path):
 
 def test_feature_stability_measures_how_far_blending_smooths_map_features():
     """A static synthetic table seen from four poses, every frame a decision: with the colours the same in every
-    frame no voxel's feature changes; with new colours each frame, EMA voxels change less than overwritten ones."""
+    frame no voxel's feature changes (much less than two voxels' differ); with new colours each frame, EMA voxels
+    change less than overwritten ones, in every region; the grasp region counts only the pairs up to the grasp."""
     from dataclasses import replace
     import numpy as np
     from mindmap.data.demo_file import CameraSeries, Episode
@@ -462,7 +463,7 @@ def test_feature_stability_measures_how_far_blending_smooths_map_features():
         ep = Episode(task="mug_in_drawer", seed=0, success=True, num_eef=1, has_head=False, ego=cam, external=None,
                      eef_pos=z, eef_quat=np.zeros((4, 1, 4), np.float32), closedness=z[..., 0], head_yaw=z[:, 0, 0],
                      step=np.arange(4), kp_pos=z, kp_quat=np.zeros((4, 1, 4), np.float32), kp_closedness=z[..., 0],
-                     kp_head_yaw=z[:, 0, 0], reached_frame=np.arange(4))
+                     kp_head_yaw=z[:, 0, 0], reached_frame=np.arange(4), kp_phase=["start", "grasp", "lift", "place"])
         plain = TokenBuilder(cfg, task)
         blended = replace(cfg, reconstruction=replace(cfg.reconstruction, blend_alpha=0.1))
         builders = {"overwrite": plain, "ema": TokenBuilder(blended, task, extractor=plain.extractor)}
@@ -473,6 +474,11 @@ def test_feature_stability_measures_how_far_blending_smooths_map_features():
     painted = changes(rng.integers(40, 220, (surface.max() + 1, 3), dtype=np.uint8)[surface])  # colour per surface
     lit = np.broadcast_to(rng.integers(40, 220, (4, 1, 1, 3), dtype=np.uint8), (4, 56, 56, 3))
     noisy = changes(np.ascontiguousarray(lit))  # the whole scene another colour in every frame
-    assert all(len(v) > 100 for v in painted.values())
-    assert painted["overwrite"].mean() < 0.2 * noisy["overwrite"].mean()  # the view, not the surface, moved it
-    assert noisy["ema"].mean() < 0.5 * noisy["overwrite"].mean()
+    whole, grasp = painted["whole map"], painted["under the grasp, 6 cm"]
+    assert all(len(v) > 500 for v in whole.values())  # 500 probes, three decision pairs
+    assert all(0 < len(v) <= 500 for v in grasp.values())  # the table around the origin, one pair: 0 -> 1
+    assert set(painted) == {"whole map", "under the grasp, 6 cm", "under the place, 6 cm"}
+    assert whole["overwrite"].mean() < 0.2 * noisy["whole map"]["overwrite"].mean()  # the view moved it
+    assert whole["overwrite"].mean() < 0.5 * whole[tool.REFERENCE].mean()  # one surface's voxel vs two surfaces'
+    for region in noisy.values():
+        assert region["ema"].mean() < 0.5 * region["overwrite"].mean()

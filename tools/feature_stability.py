@@ -1,13 +1,16 @@
 """How much a map voxel's feature changes between decision frames, overwriting against EMA blending.
 
-    python tools/feature_stability.py --demos runs/demos/mug_in_drawer-XXXX --pca runs/dataset/mug_in_drawer-YYYY/pca.npz \
-        --episodes 3 --out results/feature_stability/mug_in_drawer.md
+    python tools/feature_stability.py --demos runs/demos/mug_in_drawer-XXXX \
+        --pca runs/dataset/mug_in_drawer-YYYY/pca.npz --episodes 5 --out results/feature_stability/mug_in_drawer.md
 
 Replays each demo through two FeatureTSDFs that differ only in reconstruction.blend_alpha (1.0: the latest
 observation, `mindmap`; the `feature_blending` variant's alpha), with the same DINOv2 + PCA features and robot
-masks as the dataset builder. Probe points are the featurized mesh vertices of the overwriting map at the last
-frame (world metres). At each decision frame (a keypose reached) after the first, every probe whose nearest
-feature voxel exists at both frames gives a relative change |f_k - f_(k-1)| / mean(|f_k|, |f_(k-1)|).
+masks as the dataset builder. Probe points (world metres) are featurized mesh vertices of the overwriting map: the
+whole map at the last frame, and the map in a column under the grasp and under the place keypose when each was
+reached (the decisions up to then are the ones that aim the hand there). A reference row gives the same measure
+between two different voxels of a region. At each decision frame (a keypose reached) after the
+first, every probe whose nearest feature voxel exists at both frames gives a relative change
+|f_k - f_(k-1)| / mean(|f_k|, |f_(k-1)|).
 """
 from __future__ import annotations
 
@@ -26,6 +29,9 @@ from mindmap.sim import get_task
 from mindmap.variants import build_config
 
 
+REFERENCE = "reference: two different voxels"
+
+
 def _integrate(builder: TokenBuilder, ep, feats, t: int) -> None:
     builder.integrate(ep.ego.rgb[t], ep.ego.depth[t], ep.ego.intrinsics[t], ep.ego.cam_to_world[t],
                       ep.ego.robot_mask[t], feats[t])
@@ -40,29 +46,68 @@ def _probe_features(builder: TokenBuilder, probes: np.ndarray) -> np.ndarray:
     return out
 
 
-def decision_changes(builders: dict[str, TokenBuilder], ep, num_probes: int, rng) -> dict[str, np.ndarray]:
-    """Relative feature change of the probes between consecutive decision frames, per rule (flat arrays)."""
+def probe_regions(ep, num_probes: int, builder: TokenBuilder, feats, rng, radius: float) -> dict[str, tuple]:
+    """Probe points per region, (probes (n,3) world metres, last decision frame counted): the whole final map, and
+    the map under the last `grasp` and the last `place` keypose (end effector 0; a vertical column of `radius`,
+    since what the hand is aimed at lies below it) as it stood when that keypose was reached."""
+    wanted = {"whole map": (len(ep.ego.rgb) - 1, None)}
+    for phase in ("grasp", "place"):
+        if phase in ep.kp_phase:
+            k = len(ep.kp_phase) - 1 - ep.kp_phase[::-1].index(phase)
+            wanted[f"under the {phase}, {radius * 100:.0f} cm"] = (int(ep.reached_frame[k]), ep.kp_pos[k, 0])
+    builder.reset()
+    out = {}
+    for t in range(len(ep.ego.rgb)):
+        _integrate(builder, ep, feats, t)
+        for name, (frame, centre) in wanted.items():
+            if frame != t:
+                continue
+            verts, _ = builder.recon.featurized_vertices()
+            if centre is not None:
+                verts = verts[np.linalg.norm(verts[:, :2] - centre[:2], axis=1) < radius]
+            out[name] = (verts[rng.choice(len(verts), min(num_probes, len(verts)), replace=False)], frame)
+    return out
+
+
+def _relative_change(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a - b| / mean(|a|, |b|) per row, over the rows where both features exist."""
+    both = ~np.isnan(a[:, 0]) & ~np.isnan(b[:, 0])
+    scale = 0.5 * (np.linalg.norm(a[both], axis=1) + np.linalg.norm(b[both], axis=1))
+    return np.linalg.norm(a[both] - b[both], axis=1) / np.maximum(scale, 1e-6)
+
+
+def decision_changes(builders: dict[str, TokenBuilder], ep, num_probes: int, rng,
+                     radius: float = 0.06) -> dict[str, dict[str, np.ndarray]]:
+    """Relative feature change of the probes between consecutive decision frames: region -> rule -> flat array.
+    A region counts the decision pairs that end at or before its frame (the grasp region: the approach to it).
+    REFERENCE is the same measure between two different probes of the region in the first rule's map, at the
+    later frame of each pair: how far apart unrelated voxels' features are."""
     first = next(iter(builders.values()))
     feats = first.features(ep.ego.rgb)  # both rules read the same features
-    first.reset()
-    for t in range(len(ep.ego.rgb)):  # pass 1: where the final map has surface
-        _integrate(first, ep, feats, t)
-    verts, _ = first.recon.featurized_vertices()
-    probes = verts[rng.choice(len(verts), min(num_probes, len(verts)), replace=False)]
-    decisions, changes = set(ep.reached_frame.tolist()), {}
-    for name, builder in builders.items():  # pass 2: the probes' features at every decision frame
+    regions = probe_regions(ep, num_probes, first, feats, rng, radius)
+    probes = np.concatenate([p for p, _ in regions.values()])
+    decisions = sorted(set(ep.reached_frame.tolist()))
+    snapshots = {}
+    for name, builder in builders.items():  # the probes' features at every decision frame
         builder.reset()
-        snapshots = []
+        snapshots[name] = []
         for t in range(len(ep.ego.rgb)):
             _integrate(builder, ep, feats, t)
             if t in decisions:
-                snapshots.append(_probe_features(builder, probes))
-        deltas = []
-        for before, after in zip(snapshots, snapshots[1:]):
-            both = ~np.isnan(before[:, 0]) & ~np.isnan(after[:, 0])
-            scale = 0.5 * (np.linalg.norm(before[both], axis=1) + np.linalg.norm(after[both], axis=1))
-            deltas.append(np.linalg.norm(after[both] - before[both], axis=1) / np.maximum(scale, 1e-6))
-        changes[name] = np.concatenate(deltas) if deltas else np.zeros(0)
+                snapshots[name].append(_probe_features(builder, probes))
+    changes, start = {}, 0
+    for region, (points, last_frame) in regions.items():
+        rows = slice(start, start + len(points))
+        start += len(points)
+        changes[region] = {}
+        pairs = [j for j in range(len(decisions) - 1) if decisions[j + 1] <= last_frame]
+        for name, snaps in snapshots.items():
+            deltas = [_relative_change(snaps[j + 1][rows], snaps[j][rows]) for j in pairs]
+            changes[region][name] = np.concatenate(deltas) if deltas else np.zeros(0)
+        other = np.roll(np.arange(len(points)), 1)  # the probes are a random sample, so a neighbour is any other
+        first_snaps = snapshots[next(iter(snapshots))]
+        deltas = [_relative_change(first_snaps[j + 1][rows], first_snaps[j + 1][rows][other]) for j in pairs]
+        changes[region][REFERENCE] = np.concatenate(deltas) if deltas else np.zeros(0)
     return changes
 
 
@@ -84,20 +129,28 @@ def main(argv=None) -> None:
     blended = replace(base, reconstruction=replace(base.reconstruction, blend_alpha=alpha))
     builders = {"overwrite (alpha 1.0)": first,
                 f"EMA (alpha {alpha})": TokenBuilder(blended, first.spec, pca, first.extractor)}
-    pooled = {name: [] for name in builders}
+    pooled = {}
     for i, path in enumerate(paths):
-        for name, values in decision_changes(builders, read_episode(path), args.probes,
-                                             np.random.default_rng(i)).items():
-            pooled[name].append(values)
+        for region, per_rule in decision_changes(builders, read_episode(path), args.probes,
+                                                 np.random.default_rng(i)).items():
+            for name, values in per_rule.items():
+                pooled.setdefault((region, name), []).append(values)
     lines = [f"Feature change of map voxels between consecutive decision frames, {task}, {len(paths)} demos of "
              f"`{args.demos}`, {args.probes} probe points per demo (`tools/feature_stability.py`).", "",
-             "| rule | probe-decision pairs | changed | median change of the changed | mean of the changed | p90 |",
-             "|---|---|---|---|---|---|"]
-    for name, parts in pooled.items():
+             "| probes | rule | probe-decision pairs | changed | median change of the changed | mean of the changed "
+             "| p90 |", "|---|---|---|---|---|---|---|"]
+    for (region, name), parts in pooled.items():
         v = np.concatenate(parts)
         moved = v[v > 0]  # a voxel out of view between two decisions keeps its feature under either rule
-        lines.append(f"| {name} | {len(v)} | {len(moved) / max(len(v), 1):.0%} | {np.median(moved):.3f} | "
+        if len(moved) == 0:
+            lines.append(f"| {region} | {name} | {len(v)} | 0% | - | - | - |")
+            continue
+        lines.append(f"| {region} | {name} | {len(v)} | {len(moved) / len(v):.0%} | {np.median(moved):.3f} | "
                      f"{moved.mean():.3f} | {np.quantile(moved, 0.9):.3f} |")
+    lines += ["", "Changed: the share of pairs whose feature differs (a voxel out of view between two decisions keeps "
+              "it); for the reference, the share of probe pairs on two different voxels (mesh vertices can share one). "
+              "The grasp and place probes are taken from the map when that keypose was reached, in a vertical "
+              "column around it, and count the decision pairs up to then."]
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:

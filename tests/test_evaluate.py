@@ -87,3 +87,27 @@ def test_policy_actor_builds_a_map_only_when_the_policy_reads_it(variant, integr
     assert bool(calls) == integrates
     assert ("mesh_xyz" in seen[0]) == integrates and "rgbd_xyz" in seen[0]
 
+
+
+def test_blend_cross_eval_changes_only_the_maps_update_rule(tmp_path, monkeypatch):
+    """tools/blend_cross_eval.py evaluates a checkpoint with reconstruction.blend_alpha replaced and nothing else."""
+    import importlib.util
+    from dataclasses import replace
+    from pathlib import Path
+    spec = importlib.util.spec_from_file_location("blend_cross_eval", Path(__file__).parents[1] / "tools" /
+                                                  "blend_cross_eval.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    trained = build_config("mug_in_drawer", "mindmap", 1, preset="smoke")
+    save_config(trained, tmp_path)
+    seen = []
+    monkeypatch.setattr(tool, "evaluate", lambda cfg, actor, ckpt, n, out, resume: seen.append((cfg, n, resume)) or [])
+    assert tool.main(["--checkpoint", str(tmp_path), "--blend-alpha", "0.1", "--episodes", "3",
+                      "--out", str(tmp_path / "e.csv")]) == 0
+    cfg, n, resume = seen[0]
+    assert cfg.reconstruction.blend_alpha == 0.1 and n == 3 and resume
+    assert cfg == replace(trained, reconstruction=replace(trained.reconstruction, blend_alpha=0.1))
+    for bad in (["--blend-alpha", "0"], ["--blend-alpha", "1.5"], ["--blend-alpha", "0.1", "--checkpoint", "/nope"]):
+        args = ["--checkpoint", str(tmp_path), "--out", str(tmp_path / "e.csv"), *bad]
+        assert tool.main(args) == 2
+    assert len(seen) == 1 and not (tmp_path / "e.csv").exists()

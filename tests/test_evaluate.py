@@ -88,7 +88,6 @@ def test_policy_actor_builds_a_map_only_when_the_policy_reads_it(variant, integr
     assert ("mesh_xyz" in seen[0]) == integrates and "rgbd_xyz" in seen[0]
 
 
-
 def test_blend_cross_eval_changes_only_the_maps_update_rule(tmp_path, monkeypatch):
     """tools/blend_cross_eval.py evaluates a checkpoint with reconstruction.blend_alpha replaced and nothing else."""
     import importlib.util

@@ -7,10 +7,9 @@ Replays each demo through two FeatureTSDFs that differ only in reconstruction.bl
 observation, `mindmap`; the `feature_blending` variant's alpha), with the same DINOv2 + PCA features and robot
 masks as the dataset builder. Probe points (world metres) are featurized mesh vertices of the overwriting map: the
 whole map at the last frame, and the map in a column under the grasp and under the place keypose when each was
-reached (the decisions up to then are the ones that aim the hand there). A reference row gives the same measure
-between two different voxels of a region. At each decision frame (a keypose reached) after the
-first, every probe whose nearest feature voxel exists at both frames gives a relative change
-|f_k - f_(k-1)| / mean(|f_k|, |f_(k-1)|).
+reached (the decisions up to then are the ones that aim the hand there). At each decision frame (a keypose
+reached) after the first, every probe whose nearest feature voxel exists at both frames gives a relative change
+|f_k - f_(k-1)| / mean(|f_k|, |f_(k-1)|); a reference row gives the same measure between two different voxels.
 """
 from __future__ import annotations
 

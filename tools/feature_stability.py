@@ -81,7 +81,8 @@ def decision_changes(builders: dict[str, TokenBuilder], ep, num_probes: int, rng
     A region counts the decision pairs that end at or before its frame (the grasp region: the approach to it).
     REFERENCE is the same measure between two different probes of the region in the first rule's map, at the
     later frame of each pair: how far apart unrelated voxels' features are."""
-    first = next(iter(builders.values()))
+    first_rule = next(iter(builders))
+    first = builders[first_rule]
     feats = first.features(ep.ego.rgb)  # both rules read the same features
     regions = probe_regions(ep, num_probes, first, feats, rng, radius)
     probes = np.concatenate([p for p, _ in regions.values()])
@@ -104,8 +105,8 @@ def decision_changes(builders: dict[str, TokenBuilder], ep, num_probes: int, rng
             deltas = [_relative_change(snaps[j + 1][rows], snaps[j][rows]) for j in pairs]
             changes[region][name] = np.concatenate(deltas) if deltas else np.zeros(0)
         other = np.roll(np.arange(len(points)), 1)  # the probes are a random sample, so a neighbour is any other
-        first_snaps = snapshots[next(iter(snapshots))]
-        deltas = [_relative_change(first_snaps[j + 1][rows], first_snaps[j + 1][rows][other]) for j in pairs]
+        reference = snapshots[first_rule]
+        deltas = [_relative_change(reference[j + 1][rows], reference[j + 1][rows][other]) for j in pairs]
         changes[region][REFERENCE] = np.concatenate(deltas) if deltas else np.zeros(0)
     return changes
 

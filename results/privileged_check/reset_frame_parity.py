@@ -1,6 +1,6 @@
 """Does evaluation see, after reset(seed), exactly the frames the demo recorded at frame 0 (ego and external)?
 
-    .venv/bin/python results/privileged_check/reset_frame_parity.py runs/dataset/<dir> runs/demos/<dir> [N]
+    .venv/bin/python results/privileged_check/reset_frame_parity.py runs/demos/<dir> [N]
 
 Prints, per demo and camera, the largest difference in RGB, depth (m), camera-to-world pose, intrinsics and
 the number of robot-mask pixels that differ; all zero means the two code paths render the same scene.
@@ -15,9 +15,9 @@ from mindmap.sim import get_task
 
 
 def main() -> None:
-    dataset, demos = sys.argv[1:3]
-    count = int(sys.argv[3]) if len(sys.argv) > 3 else 2
-    cfg = load_config(dataset)
+    demos = sys.argv[1]
+    count = int(sys.argv[2]) if len(sys.argv) > 2 else 2
+    cfg = load_config(demos)  # the demos' own config.json: the task the frames were recorded in
     spec = get_task(cfg.task.name)
     env = spec.make_env(cfg.task)
     for path in list_episodes(demos)[:count]:

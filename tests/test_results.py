@@ -396,6 +396,8 @@ def test_grasp_tracer_follows_the_expert_to_the_target_bin(task, expected):
     assert result.success, result
     assert tool.label(end) == expected, end
     assert end.miss_cm < 10, end  # the grasp ended over the target's inner footprint
+    dx, dy = (a - b for a, b in zip(end.object_xyz[:2], end.target_xy))  # miss_cm is measured from target_xy
+    assert math.hypot(dx, dy) * 100 == pytest.approx(end.miss_cm, abs=0.2), end
     assert 30 < end.held_steps < result.steps, end  # grasped for the carry only
     assert tool.main(["--checkpoint", "x", "--episodes", "/nowhere.csv", "--out", "/tmp/x.md"]) == 2
 

@@ -16,7 +16,8 @@ Labels (`grasp_end`), from the last moment the object stopped being grasped (rob
   opened_over_target / opened_over_other_bin / opened_elsewhere
                    the policy opened the gripper; where the object was then (x, y inside a bin's
                    footprint grown by `--margin` metres), world frame
-`miss_cm` is the horizontal distance from the object to the target bin's centre when the grasp ended.
+`miss_cm` is the horizontal distance from the object to the target bin's centre when the grasp ended; `target_xy` is
+that centre (world x, y; on the humanoid tasks the sign of y is the bin's side: + left, - right).
 """
 from __future__ import annotations
 
@@ -87,6 +88,7 @@ class GraspEnd:
     target: int                     # the episode's target bin
     held_steps: int = 0             # control steps on which the object was grasped, over the whole episode
     miss_cm: float = float("nan")   # horizontal distance of object_xyz from the target bin's centre
+    target_xy: tuple = ()           # the target bin's centre, x, y (its side: the sign of y)
 
 
 def label(end: GraspEnd) -> str:
@@ -130,21 +132,23 @@ class GraspTracer:
         self.held, self.was_held = held, self.was_held or held
         self.held_steps += held
 
-    def _where(self) -> tuple[tuple, int | None, int, float]:
+    def _where(self) -> tuple[tuple, int | None, int, float, tuple]:
         xyz, bins, target = self.probe.object_xyz(self.env), self.probe.bins(self.env), self.probe.target(self.env)
         inside = [i for i, (c, half) in enumerate(bins) if np.all(np.abs(xyz[:2] - c) < half + self.margin)]
         miss = float(np.linalg.norm(xyz[:2] - bins[target][0])) * 100
-        return tuple(np.round(xyz, 3)), inside[0] if inside else None, target, round(miss, 1)
+        centre = tuple(np.round(np.asarray(bins[target][0], float), 3))
+        return tuple(np.round(xyz, 3)), inside[0] if inside else None, target, round(miss, 1), centre
 
     def _grasp_end(self) -> GraspEnd:
-        xyz, inside, target, miss = self._where()
-        return GraspEnd(True, False, self.commanded_closed, xyz, inside, target, miss_cm=miss)
+        xyz, inside, target, miss, centre = self._where()
+        return GraspEnd(True, False, self.commanded_closed, xyz, inside, target, miss_cm=miss, target_xy=centre)
 
     def result(self) -> GraspEnd:
         if self.end is not None and not self.held:
             return replace(self.end, held_steps=self.held_steps)
-        xyz, _, target, miss = self._where()
-        return GraspEnd(self.was_held, self.held, self.commanded_closed, xyz, None, target, self.held_steps, miss)
+        xyz, _, target, miss, centre = self._where()
+        return GraspEnd(self.was_held, self.held, self.commanded_closed, xyz, None, target, self.held_steps, miss,
+                        centre)
 
 
 def diagnose(checkpoint: Path, episodes_csv: Path, reasons: set[str], margin: float,
@@ -167,7 +171,7 @@ def diagnose(checkpoint: Path, episodes_csv: Path, reasons: set[str], margin: fl
             rows.append({"seed": logged.seed, "logged_reason": logged.failure_reason,
                          "replayed_reason": replay.failure_reason or "success", "grasp_end": label(end),
                          **{k: v for k, v in asdict(end).items()
-                            if k in ("object_xyz", "bin_index", "target", "held_steps", "miss_cm")},
+                            if k in ("object_xyz", "bin_index", "target", "target_xy", "held_steps", "miss_cm")},
                          "expert_held_steps": expert.result().held_steps})
             print(f"seed {logged.seed}: {logged.failure_reason} -> {rows[-1]['grasp_end']}", flush=True)
     finally:

@@ -78,3 +78,12 @@ def test_executor_reaches_bimanual_pose_and_yaw(env):
     r = env.robot_state()
     assert np.linalg.norm(r.pos - pos, axis=1).max() < 0.01
     assert abs(r.head_yaw + 0.4) < np.radians(1.0)
+
+
+def test_draw_bin_place_is_the_bin_an_episode_gets(env):
+    from mindmap.sim.humanoid.stick_in_bin import draw_bin_place
+    for seed in (3, 1000001):  # tools replay eval seeds' bins without building the scene
+        env.reset(seed)
+        centre, side = draw_bin_place(np.random.default_rng(seed))
+        np.testing.assert_allclose(env.bin_centre[:2], centre, atol=1e-9)
+        assert side == env.side and (side == "left") == (centre[1] > 0)

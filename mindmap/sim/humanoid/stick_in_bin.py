@@ -32,6 +32,14 @@ BIN_R = (0.52, 0.58)                   # radius range of the bin centre, metres
 SCAN_YAW = np.radians(80.0)
 
 
+def draw_bin_place(rng: np.random.Generator) -> tuple[np.ndarray, str]:
+    """The bin centre (x, y world metres) and side ("left": +y) an episode draws; the first draws of its rng."""
+    side = rng.choice([-1.0, 1.0])
+    az = side * np.radians(rng.uniform(*BIN_AZ_DEG))
+    r = rng.uniform(*BIN_R)
+    return np.array([r * np.cos(az), r * np.sin(az)]), "left" if side > 0 else "right"
+
+
 class StickInBinEnv(Gr1TaskEnv):
     def build_objects(self) -> list:
         from robosuite.models.objects import CompositeObject
@@ -52,12 +60,8 @@ class StickInBinEnv(Gr1TaskEnv):
 
     def place_objects(self, rng: np.random.Generator) -> None:
         self._set_static(self.table, [TABLE_CENTRE[0], TABLE_CENTRE[1], TABLE_TOP / 2])
-        side = rng.choice([-1.0, 1.0])
-        az = side * np.radians(rng.uniform(*BIN_AZ_DEG))
-        r = rng.uniform(*BIN_R)
-        c = np.array([r * np.cos(az), r * np.sin(az)])
+        c, self.side = draw_bin_place(rng)
         self.bin_centre = np.array([c[0], c[1], BIN_TOP - BIN_H / 2])
-        self.side = "left" if side > 0 else "right"
         self._set_static(self.pedestal, [c[0], c[1], (BIN_TOP - BIN_H) / 2])
         self._set_static(self.bin, self.bin_centre)
         p = [rng.uniform(*STICK_X), rng.uniform(*STICK_Y), TABLE_TOP + DISC_HALF + STICK_HALF + 0.001]

@@ -16,6 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from mindmap.data.dataset import KeyposeDataset
@@ -26,16 +27,11 @@ ARMS = ("right", "left")
 
 def decision_batch(dataset: KeyposeDataset) -> dict:
     """One sample per episode: the first with history yaw < -1 rad and target yaw within 0.2 rad of ahead."""
-    frames, picks, last = dataset.arrays["frame"], [], None
-    for i in range(len(dataset)):
-        item = dataset[i]
-        new_episode = last is None or frames[i] <= frames[last]
-        last = i
-        if new_episode:
-            found = False
-        if not found and item["history_head_yaw"][-1] < -1.0 and item["target_head_yaw"].abs() < 0.2:
-            picks.append(item)
-            found = True
+    a, frames = dataset.arrays, dataset.arrays["frame"]
+    episode = np.cumsum(np.r_[True, frames[1:] <= frames[:-1]])  # frame numbers restart with each episode
+    hit = (a["history_head_yaw"][:, -1] < -1.0) & (np.abs(a["target_head_yaw"]) < 0.2)
+    first = [int(np.flatnonzero(hit & (episode == e))[0]) for e in np.unique(episode[hit])]
+    picks = [dataset[i] for i in first]
     return {k: torch.stack([p[k] for p in picks]) for k in picks[0]}
 
 

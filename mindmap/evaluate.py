@@ -114,9 +114,7 @@ class PolicyActor:
         if self.uses_memory:
             streams["mesh"] = self.tokens.mesh_tokens(self.rng)
         if "ext" in self.streams:
-            ext = self.env.render_external()
-            streams["ext"] = self.tokens.external_tokens(ext.depth, ext.intrinsics, ext.cam_to_world,
-                                                         self.tokens.features(ext.rgb[None])[0], ext.robot_mask)
+            streams["ext"] = self.external_stream()
         batch = {}
         for name, (xyz, feat, mask) in streams.items():
             batch.update({f"{name}_xyz": xyz, f"{name}_feat": feat, f"{name}_mask": mask})
@@ -127,6 +125,12 @@ class PolicyActor:
         batch.update({f"history_{key}": value for key, value in hist.items()})
         return {key: torch.as_tensor(np.asarray(v, dtype=bool if key.endswith("mask") else np.float32))[None]
                 for key, v in batch.items()}
+
+    def external_stream(self) -> tuple:
+        """(xyz, features, mask) tokens of the privileged external camera's view now."""
+        ext = self.env.render_external()
+        return self.tokens.external_tokens(ext.depth, ext.intrinsics, ext.cam_to_world,
+                                           self.tokens.features(ext.rgb[None])[0], ext.robot_mask)
 
     def choose_next(self):
         if self.latest_step != self.env.steps:  # the demos also record a frame whenever a keypose ends
@@ -171,19 +175,20 @@ def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
 
 def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | None = None,
              episodes: int | None = None, out_csv: Path | None = None, progress: bool = True,
-             resume: bool = False) -> list[EpisodeResult]:
+             resume: bool = False, policy_actor=None) -> list[EpisodeResult]:
     """Evaluate over held-out seeds eval.seed_offset + i, in seed order.
 
     Each finished episode is written to `out_csv` at once (atomically, all rows so far), so a
     killed evaluation loses at most the episode in progress; with resume=True the episodes
-    already in `out_csv` are kept and only the missing seeds are run.
+    already in `out_csv` are kept and only the missing seeds are run. `policy_actor` replaces
+    PolicyActor by a subclass (a diagnostic in tools/).
     """
     n = episodes if episodes is not None else cfg.eval.episodes
     seeds = [cfg.eval.seed_offset + i for i in range(n)]
     done = {r.seed: r for r in read_episodes_csv(out_csv)} if resume and out_csv and Path(out_csv).is_file() else {}
     todo = [seed for seed in seeds if seed not in done]
     if todo:
-        env, agent = make_actor(cfg, actor, checkpoint)
+        env, agent = make_actor(cfg, actor, checkpoint, policy_actor)
         try:
             for seed in tqdm(todo, desc=f"eval {cfg.task.name} {actor}", disable=not progress):
                 done[seed] = run_episode(env, agent, seed, cfg)

@@ -110,3 +110,46 @@ def test_blend_cross_eval_changes_only_the_maps_update_rule(tmp_path, monkeypatc
         args = ["--checkpoint", str(tmp_path), "--out", str(tmp_path / "e.csv"), *bad]
         assert tool.main(args) == 2
     assert len(seen) == 1 and not (tmp_path / "e.csv").exists()
+
+
+def test_frozen_external_eval_renders_the_external_camera_once_per_episode(tmp_path):
+    """tools/frozen_external_eval.py: the external tokens of the first decision are reused, and a fresh episode
+    renders them anew; a checkpoint without an external camera is refused."""
+    import importlib.util
+    from pathlib import Path
+    import numpy as np
+    import torch
+    from mindmap.sim import get_task
+    spec = importlib.util.spec_from_file_location("frozen_external_eval", Path(__file__).parents[1] / "tools" /
+                                                  "frozen_external_eval.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    cfg = build_config("cube_stacking", "privileged_camera", preset="smoke", overrides=["features.extractor=rgb"])
+    env = get_task("cube_stacking").make_env(cfg.task)
+    seen = []
+
+    class HoldStill:  # stands in for a trained policy: returns the current pose, records the external tokens
+        def sample(self, batch, generator=None, sampler=None, steps=None):
+            seen.append(batch["ext_feat"].clone())
+            s = env.robot_state()
+            return {"pos": torch.tensor(s.pos)[None], "quat": torch.tensor(s.quat)[None],
+                    "closedness": torch.tensor(s.closedness)[None], "head_yaw": torch.zeros(1)}
+    renders = []
+    real_render = env.render_external
+    env.render_external = lambda: renders.append(1) or real_render()
+    try:
+        actor = tool.FrozenExternalActor(env, cfg, HoldStill())
+        for seed in (0, 1):
+            env.reset(seed)
+            actor.reset(seed)
+            for _ in range(3):
+                actor.choose_next()
+                env.step_toward(env.robot_state())
+    finally:
+        env.close()
+    assert len(renders) == 2 and len(seen) == 6  # one render per episode, three decisions each
+    assert all(torch.equal(seen[0], s) for s in seen[1:3]) and all(torch.equal(seen[3], s) for s in seen[4:])
+    assert not np.allclose(seen[0].numpy(), seen[3].numpy())  # the second episode's scene, not the first's
+    save_config(build_config("mug_in_drawer", "mindmap", preset="smoke"), tmp_path)
+    assert tool.main(["--checkpoint", str(tmp_path), "--out", str(tmp_path / "e.csv")]) == 2
+    assert not (tmp_path / "e.csv").exists()

@@ -56,25 +56,32 @@ def test_killed_evaluation_resumes_from_its_finished_episodes(tmp_path, monkeypa
     assert ev.read_episodes_csv(out) == results and all(r.steps == 20 for r in results)
 
 
+class HoldStill:
+    """Stands in for a trained policy: returns the current pose and hands each batch to `record`."""
+
+    def __init__(self, env, record):
+        self.env, self.record = env, record
+
+    def sample(self, batch, generator=None, sampler=None, steps=None):
+        import torch
+        self.record(batch)
+        s = self.env.robot_state()
+        return {"pos": torch.tensor(s.pos)[None], "quat": torch.tensor(s.quat)[None],
+                "closedness": torch.tensor(s.closedness)[None], "head_yaw": torch.zeros(1)}
+
+
 @pytest.mark.parametrize("variant, integrates", [("mindmap", True), ("diffuser_actor", False)])
 def test_policy_actor_builds_a_map_only_when_the_policy_reads_it(variant, integrates):
     """A memory-less policy sees only the decision frame, so evaluation skips the map entirely."""
-    import torch
     from mindmap.evaluate import PolicyActor
     from mindmap.sim import get_task
     cfg = build_config("cube_stacking", variant, preset="smoke", overrides=["features.extractor=rgb"])
     env = get_task("cube_stacking").make_env(cfg.task)
     seen = []
-
-    class HoldStill:  # stands in for a trained policy: returns the current pose, records its inputs
-        def sample(self, batch, generator=None, sampler=None, steps=None):
-            seen.append(sorted(k for k in batch if k.endswith("_xyz")))
-            s = env.robot_state()
-            return {"pos": torch.tensor(s.pos)[None], "quat": torch.tensor(s.quat)[None],
-                    "closedness": torch.tensor(s.closedness)[None], "head_yaw": torch.zeros(1)}
     try:
         env.reset(0)
-        actor = PolicyActor(env, cfg, HoldStill())
+        actor = PolicyActor(env, cfg, HoldStill(env, lambda batch: seen.append(sorted(k for k in batch
+                                                                                    if k.endswith("_xyz")))))
         calls = []
         actor.tokens.integrate = lambda *a: calls.append(a)
         actor.reset(0)
@@ -127,18 +134,11 @@ def test_frozen_external_eval_renders_the_external_camera_once_per_episode(tmp_p
     cfg = build_config("cube_stacking", "privileged_camera", preset="smoke", overrides=["features.extractor=rgb"])
     env = get_task("cube_stacking").make_env(cfg.task)
     seen = []
-
-    class HoldStill:  # stands in for a trained policy: returns the current pose, records the external tokens
-        def sample(self, batch, generator=None, sampler=None, steps=None):
-            seen.append(batch["ext_feat"].clone())
-            s = env.robot_state()
-            return {"pos": torch.tensor(s.pos)[None], "quat": torch.tensor(s.quat)[None],
-                    "closedness": torch.tensor(s.closedness)[None], "head_yaw": torch.zeros(1)}
     renders = []
     real_render = env.render_external
     env.render_external = lambda: renders.append(1) or real_render()
     try:
-        actor = tool.FrozenExternalActor(env, cfg, HoldStill())
+        actor = tool.FrozenExternalActor(env, cfg, HoldStill(env, lambda batch: seen.append(batch["ext_feat"].clone())))
         for seed in (0, 1):
             env.reset(seed)
             actor.reset(seed)

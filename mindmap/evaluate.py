@@ -248,6 +248,8 @@ def checkpoint_config(checkpoint: Path, overrides: list[str]) -> ExperimentConfi
     """The checkpoint's own config with overrides. The map and tokens must be built exactly as for
     training, so changing features, reconstruction or model fields is an error (sampler and eval
     fields may change)."""
+    if not (Path(checkpoint) / "config.json").is_file():
+        raise ConfigError(f"--checkpoint {checkpoint}: no config.json there (a train stage directory is needed)")
     trained = load_config(checkpoint)
     cfg = apply_overrides(trained, overrides)
     for section in ("features", "reconstruction", "model"):

@@ -28,6 +28,7 @@ def test_checkpoint_settings_cannot_be_overridden(tmp_path):
             checkpoint_config(tmp_path, [bad])
     assert main(["--checkpoint", str(tmp_path), "--set", "features.extractor=rgb"]) == 2
     assert main(["--checkpoint", str(tmp_path), "--task", "cube_stacking"]) == 2
+    assert main(["--checkpoint", str(tmp_path / "nope")]) == 2  # not a train stage: one line, no traceback
 
 
 def test_killed_evaluation_resumes_from_its_finished_episodes(tmp_path, monkeypatch):

@@ -16,8 +16,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from mindmap.cli import entry_point
-from mindmap.config import ConfigError, load_config
-from mindmap.evaluate import evaluate, failure_counts
+from mindmap.config import ConfigError
+from mindmap.evaluate import checkpoint_config, evaluate, failure_counts
 
 
 @entry_point
@@ -30,9 +30,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if not 0.0 < args.blend_alpha <= 1.0:
         raise ConfigError(f"--blend-alpha {args.blend_alpha}: allowed is 0 < alpha <= 1")
-    if not (args.checkpoint / "config.json").is_file():
-        raise ConfigError(f"--checkpoint {args.checkpoint}: no config.json there (a train stage directory is needed)")
-    trained = load_config(args.checkpoint)
+    trained = checkpoint_config(args.checkpoint, [])
     cfg = replace(trained, reconstruction=replace(trained.reconstruction, blend_alpha=args.blend_alpha))
     results = evaluate(cfg, "policy", args.checkpoint, args.episodes, args.out, resume=True)
     wins = sum(r.success for r in results)

@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 
 from mindmap.cli import entry_point
-from mindmap.config import ConfigError, load_config
-from mindmap.evaluate import PolicyActor, evaluate, failure_counts
+from mindmap.config import ConfigError
+from mindmap.evaluate import PolicyActor, checkpoint_config, evaluate, failure_counts
 
 
 class FrozenExternalActor(PolicyActor):
@@ -40,9 +40,7 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--out", type=Path, required=True, help="per-episode CSV (resumed if it exists)")
     args = parser.parse_args(argv)
-    if not (args.checkpoint / "config.json").is_file():
-        raise ConfigError(f"--checkpoint {args.checkpoint}: no config.json there (a train stage directory is needed)")
-    cfg = load_config(args.checkpoint)
+    cfg = checkpoint_config(args.checkpoint, [])
     if not cfg.model.external_camera:
         raise ConfigError(f"--checkpoint {args.checkpoint}: trained without an external camera "
                           "(model.external_camera false); only a privileged_camera checkpoint has tokens to freeze")

@@ -60,6 +60,7 @@ class ModelConfig:
     inputs: Literal["rgbd", "mesh", "rgbd_and_mesh"] = "rgbd_and_mesh"
     external_camera: bool = False     # privileged_camera: add the external camera's RGB-D tokens
     external_without_robot: bool = False  # drop external tokens whose cell shows the robot (no arm shortcut)
+    external_grid_scale: int = 1      # external token grid in multiples of the ego's (VFM input scale x input_size)
     embedding_dim: int = 120
     num_heads: int = 8
     history: int = 3                  # K past keyposes as proprioception
@@ -133,7 +134,7 @@ STAGE_DEPENDENCIES = {
     "demos": ("task",),
     # history length is stored; the PCA is fit on the training split
     "dataset": ("task", "reconstruction", "features", "model.history", "model.external_camera",
-                "model.external_without_robot", "train.val_fraction"),
+                "model.external_without_robot", "model.external_grid_scale", "train.val_fraction"),
     "train": ("task", "reconstruction", "features", "model", "diffusion.train_steps", "diffusion.position_schedule",
               "diffusion.rotation_schedule", "train", "seed"),  # the sampler only matters at evaluation
     "eval": ("task", "reconstruction", "features", "model", "diffusion", "train", "eval", "seed"),
@@ -141,7 +142,8 @@ STAGE_DEPENDENCIES = {
 
 # Fields added after runs were cached and published, with their defaults: a config that keeps the default
 # hashes as before the field existed, so caches and runs.csv rows stay valid (add new fields here).
-LATER_FIELDS = {"model.external_without_robot": False, "reconstruction.keep_decision_frames": False}
+LATER_FIELDS = {"model.external_without_robot": False, "reconstruction.keep_decision_frames": False,
+                "model.external_grid_scale": 1}
 
 
 def later_fields_set(cfg: ExperimentConfig) -> list[str]:

@@ -129,8 +129,7 @@ class PolicyActor:
     def external_stream(self) -> tuple:
         """(xyz, features, mask) tokens of the privileged external camera's view now."""
         ext = self.env.render_external()
-        return self.tokens.external_tokens(ext.depth, ext.intrinsics, ext.cam_to_world,
-                                           self.tokens.features(ext.rgb[None])[0], ext.robot_mask)
+        return self.tokens.external_tokens(ext.rgb, ext.depth, ext.intrinsics, ext.cam_to_world, ext.robot_mask)
 
     def choose_next(self):
         if self.latest_step != self.env.steps:  # the demos also record a frame whenever a keypose ends

@@ -210,3 +210,24 @@ def test_external_tokens_without_the_robot(tmp_path):
     robot = np.stack([robot_cells(ep.ego.cue_mask[int(t)], 4, 4) for t in data.arrays["frame"]])
     assert (masks[False] & robot).any()  # the box is in view and valid without the flag
     assert not (masks[True] & robot).any() and np.array_equal(masks[True], masks[False] & ~robot)
+
+
+def test_external_grid_scale_refines_only_the_external_grid(tmp_path):
+    """model.external_grid_scale=2 gives 4x the external tokens of the same image, each 2x2 block averaging to the
+    coarse cell (patch-mean colour is linear), and leaves the ego tokens as they were."""
+    write_episode(tmp_path / "demos" / episode_filename(0), synthetic_episode(0))
+    arrays = {}
+    for scale in (1, 2):
+        cfg = config(**{"model.external_camera": "true", "model.external_grid_scale": str(scale)})
+        arrays[scale] = KeyposeDataset(build_dataset(cfg, tmp_path / "demos", tmp_path / f"ds{scale}",
+                                                     progress=False), "all").arrays
+    coarse, fine = arrays[1]["ext_feat"], arrays[2]["ext_feat"]
+    n, h = len(coarse), 56 // 14
+    assert fine.shape[1] == 4 * coarse.shape[1] == 4 * h * h
+    blocks = fine.reshape(n, h, 2, h, 2, -1).mean(axis=(2, 4)).reshape(n, h * h, -1)
+    assert np.abs(blocks - coarse).max() < 0.05 * np.abs(coarse).max()
+    assert np.array_equal(arrays[1]["rgbd_feat"], arrays[2]["rgbd_feat"])
+    with pytest.raises(ConfigError, match="external_grid_scale"):
+        build_dataset(config(**{"model.external_camera": "true", "model.external_grid_scale": "0"}),
+                      tmp_path / "demos", tmp_path / "ds0", progress=False)
+    assert not (tmp_path / "ds0").exists()

@@ -103,10 +103,9 @@ def build_episode_samples(cfg: ExperimentConfig, builder: TokenBuilder, ep, timi
                                                ego_feats[t])
         if cfg.model.external_camera:
             t0 = time.perf_counter()
-            ext_feats = builder.features(ep.external.rgb[t:t + 1])[0]
-            timings["extract"] += time.perf_counter() - t0
-            tokens["ext"] = builder.external_tokens(ep.external.depth[t], ep.external.intrinsics[t],
-                                                    ep.external.cam_to_world[t], ext_feats, ep.external.robot_mask[t])
+            tokens["ext"] = builder.external_tokens(ep.external.rgb[t], ep.external.depth[t], ep.external.intrinsics[t],
+                                                    ep.external.cam_to_world[t], ep.external.robot_mask[t])
+            timings["extract"] += time.perf_counter() - t0  # the VFM dominates the external tokens
         row = {"frame": np.int32(t)}
         for stream, (xyz, feat, mask) in tokens.items():
             row.update({f"{stream}_xyz": xyz, f"{stream}_feat": feat, f"{stream}_mask": mask})

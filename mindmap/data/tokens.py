@@ -5,10 +5,12 @@ Frames: world metres; cam_to_world 4x4 with OpenCV axes; quaternions w-x-y-z.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import torch
 
-from mindmap.config import ExperimentConfig
+from mindmap.config import ConfigError, ExperimentConfig
 from mindmap.features import FeatureExtractor, feature_pixel_centres, make_extractor
 from mindmap.features.pca import PCA
 from mindmap.policy.geometry import quat_to_rot6d
@@ -76,12 +78,18 @@ class TokenBuilder:
                  extractor: FeatureExtractor | None = None):
         self.cfg, self.spec, self.pca = cfg, spec, pca
         self.extractor = extractor or make_extractor(cfg.features)  # pass one to share a loaded model
+        scale = cfg.model.external_grid_scale
+        if scale < 1:
+            raise ConfigError(f"model.external_grid_scale={scale}: must be an integer >= 1")
+        # a finer external grid: the same image fed to the VFM at scale x input_size (DINOv2's weights are shared)
+        self.external_extractor = self.extractor if scale == 1 else make_extractor(
+            replace(cfg.features, input_size=cfg.features.input_size * scale))
         self.feature_dim = pca.dim if pca is not None else self.extractor.dim
         self.recon = FeatureTSDF(cfg.reconstruction, feature_dim=self.feature_dim, workspace=spec.workspace)
 
-    def features(self, rgb: np.ndarray) -> np.ndarray:
-        """uint8 (B,H,W,3) -> float32 (B,h,w,C) after the optional PCA."""
-        feats = self.extractor.extract(rgb)
+    def features(self, rgb: np.ndarray, extractor: FeatureExtractor | None = None) -> np.ndarray:
+        """uint8 (B,H,W,3) -> float32 (B,h,w,C) after the optional PCA (the ego extractor unless given)."""
+        feats = (extractor or self.extractor).extract(rgb)
         if self.pca is not None:
             b, h, w, c = feats.shape
             feats = self.pca.transform(feats.reshape(-1, c)).reshape(b, h, w, -1)
@@ -98,8 +106,10 @@ class TokenBuilder:
         rc = self.cfg.reconstruction
         return backproject_feature_pixels(depth, features, intrinsics, cam_to_world, rc.depth_min, rc.depth_max)
 
-    def external_tokens(self, depth, intrinsics, cam_to_world, features, robot_mask) -> tuple:
-        """The external camera's tokens; with model.external_without_robot those on the robot are masked out."""
+    def external_tokens(self, rgb, depth, intrinsics, cam_to_world, robot_mask) -> tuple:
+        """The external camera's tokens of one (H,W,3) uint8 frame, on a grid model.external_grid_scale times the
+        ego's; with model.external_without_robot those on the robot are masked out."""
+        features = self.features(rgb[None], self.external_extractor)[0]
         xyz, feat, mask = self.camera_tokens(depth, intrinsics, cam_to_world, features)
         if self.cfg.model.external_without_robot:
             mask = mask & ~robot_cells(robot_mask, *features.shape[:2])

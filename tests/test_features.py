@@ -189,3 +189,13 @@ def test_pca_bad_arguments():
         PCA.fit(np.zeros(10), 1)
     with pytest.raises(ValueError, match="features"):
         PCA.fit(low_rank(), 4).transform(np.zeros((2, 5)))
+
+
+def test_resized_extractor_shares_the_model_and_changes_only_the_grid():
+    e = make_extractor(FeaturesConfig(extractor="dinov2_vits14", input_size=56, batch_size=2))
+    fine = e.resized(112)
+    assert fine.model is e.model and fine.grid == (8, 8) and e.grid == (4, 4) and fine.cfg.input_size == 112
+    rgb = np.random.default_rng(0).integers(0, 255, (1, 64, 64, 3), dtype=np.uint8)
+    assert fine.extract(rgb).shape == (1, 8, 8, fine.dim) and e.extract(rgb).shape == (1, 4, 4, e.dim)
+    with pytest.raises(ValueError, match="input_size=100"):
+        e.resized(100)

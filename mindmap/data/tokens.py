@@ -5,8 +5,6 @@ Frames: world metres; cam_to_world 4x4 with OpenCV axes; quaternions w-x-y-z.
 """
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import torch
 
@@ -81,9 +79,9 @@ class TokenBuilder:
         scale = cfg.model.external_grid_scale
         if scale < 1:
             raise ConfigError(f"model.external_grid_scale={scale}: must be an integer >= 1")
-        # a finer external grid: the same image fed to the VFM at scale x input_size (DINOv2's weights are shared)
-        self.external_extractor = self.extractor if scale == 1 else make_extractor(
-            replace(cfg.features, input_size=cfg.features.input_size * scale))
+        # a finer external grid: the same image fed to the same model at scale x input_size
+        self.external_extractor = (self.extractor.resized(cfg.features.input_size * scale) if scale > 1
+                                   else self.extractor)
         self.feature_dim = pca.dim if pca is not None else self.extractor.dim
         self.recon = FeatureTSDF(cfg.reconstruction, feature_dim=self.feature_dim, workspace=spec.workspace)
 

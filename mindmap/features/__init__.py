@@ -8,6 +8,9 @@ input_size inside). Feature pixel (i, j) of an H x W image covers the image pixe
 """
 from __future__ import annotations
 
+import copy
+from dataclasses import replace
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -61,14 +64,24 @@ class FeatureExtractor:
     dim: int = 0
 
     def __init__(self, cfg: FeaturesConfig):
-        if cfg.input_size <= 0 or cfg.input_size % self.stride:
-            raise ValueError(f"input_size={cfg.input_size}: must be a positive multiple of the "
-                             f"{self.name} stride {self.stride}")
+        self._check_input_size(cfg.input_size)
         if cfg.batch_size < 1:
             raise ValueError(f"batch_size={cfg.batch_size}: must be >= 1")
         self.cfg = cfg
         self.input_size = cfg.input_size
         self.batch_size = cfg.batch_size
+
+    def _check_input_size(self, input_size: int) -> None:
+        if input_size <= 0 or input_size % self.stride:
+            raise ValueError(f"input_size={input_size}: must be a positive multiple of the "
+                             f"{self.name} stride {self.stride}")
+
+    def resized(self, input_size: int) -> FeatureExtractor:
+        """The same model fed input_size x input_size images: a shallow copy, so the weights are shared."""
+        self._check_input_size(input_size)
+        other = copy.copy(self)
+        other.cfg, other.input_size = replace(self.cfg, input_size=input_size), input_size
+        return other
 
     @property
     def grid(self) -> tuple[int, int]:

@@ -402,6 +402,56 @@ def test_grasp_tracer_follows_the_expert_to_the_target_bin(task, expected):
     assert tool.main(["--checkpoint", "x", "--episodes", "/nowhere.csv", "--out", "/tmp/x.md"]) == 2
 
 
+# ---------------------------------------------------------------- tools/grasp_check.py
+
+@pytest.mark.slow
+def test_grasp_check_measures_how_far_from_the_experts_grasp_a_hand_closes():
+    """The expert's own closing keypose is 0 cm from the reference; the same keypose shifted 3 cm in world x is
+    3 cm off, all in dx; an actor that never closes is recorded as such; the episode stops after the grasp."""
+    from dataclasses import replace
+    from mindmap.evaluate import ExpertActor, IdleActor, run_episode
+    from mindmap.sim import get_task
+    from mindmap.variants import build_config
+    spec = importlib.util.spec_from_file_location("grasp_check", ROOT / "tools" / "grasp_check.py")
+    tool = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = tool  # dataclasses look their module up there
+    spec.loader.exec_module(tool)
+
+    class Shifted(ExpertActor):  # moves only the hand that closes, only on the closing keypose
+        def choose_next(self):
+            keypose = super().choose_next()
+            if self.expert.phase == "grasp" and keypose.closedness.max() > 0.5:
+                pos = keypose.pos.copy()
+                pos[keypose.closedness > 0.5] += [0.03, 0.0, 0.0]
+                keypose = replace(keypose, pos=pos)
+            return keypose
+
+    cfg = build_config("drill_in_box", preset="smoke")
+    env = get_task("drill_in_box").make_env(cfg.task)
+    try:
+        records = {}
+        for name, actor in (("expert", ExpertActor(env)), ("shifted", Shifted(env)), ("idle", IdleActor(env))):
+            recorder = tool.GraspRecorder(actor, env, max_decisions=12)
+            result = run_episode(env, recorder, 3, cfg)
+            records[name] = (recorder.record, result)
+    finally:
+        env.close()
+    expert, result = records["expert"]
+    assert expert.decision == result.decisions and expert.arm == expert.expert_arm, expert  # the last decision closed
+    assert expert.target_cm == 0.0 and expert.rot_deg == 0.0 and expert.moved_cm == 0.0 and expert.reached_cm < 1.0
+    assert result.steps < 300 and not result.success  # stopped at the grasp, long before the expert's ~400 steps
+    shifted = records["shifted"][0]
+    assert shifted.target_cm == pytest.approx(3.0, abs=0.1) and shifted.dx_cm == pytest.approx(3.0, abs=0.1), shifted
+    assert abs(shifted.dy_cm) < 0.1 and abs(shifted.dz_cm) < 0.1 and shifted.reached_cm > 2.0, shifted
+    idle, result = records["idle"]
+    assert idle.decision == 0 and math.isnan(idle.target_cm) and result.decisions == 12
+    rows = [{"logged": "success", **vars(expert)}, {"logged": "not_picked", **vars(shifted)},
+            {"logged": "not_picked", **vars(idle)}]
+    text = tool.markdown(rows, "t")
+    assert "| not_picked | 2 | 1 | 0 | 3.0 / 3.0 |" in text and "| success | 1 | 0 | 0 | 0.0 / 0.0 |" in text
+    assert tool.main(["--checkpoint", "x", "--episodes", "/nowhere.csv", "--out", "/tmp/x.md"]) == 2
+
+
 def test_plot_training_draws_a_warm_started_stage_after_its_parent(tmp_path):
     from dataclasses import replace
     from mindmap.config import save_config

@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 from mindmap.atomic import atomic_write_text  # noqa: E402
 from mindmap.cli import entry_point  # noqa: E402
+from mindmap.config import ConfigError  # noqa: E402
 from mindmap.evaluate import checkpoint_config, make_actor, read_episodes_csv, run_episode  # noqa: E402
 from mindmap.sim import get_task  # noqa: E402
 
@@ -136,8 +137,9 @@ def summary(rows: list[dict]) -> list[str]:
         group = [r for r in rows if r["logged"] == outcome]
         closed = [r for r in group if r["decision"] > 0]
         right = [r for r in closed if r["arm"] == r["expert_arm"]]
-        stat = lambda key: " / ".join(f"{q:.1f}" for q in np.percentile([r[key] for r in right], [50, 90])) \
-            if right else "-"  # noqa: E731
+
+        def stat(key):
+            return " / ".join(f"{q:.1f}" for q in np.percentile([r[key] for r in right], [50, 90])) if right else "-"
         lines.append(f"| {outcome} | {len(group)} | {len(group) - len(closed)} | {len(closed) - len(right)} | "
                      f"{stat('target_cm')} | {stat('reached_cm')} | {sum(r['moved_cm'] > 1 for r in closed)} |")
     return lines
@@ -162,7 +164,6 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="markdown report")
     args = parser.parse_args(argv)
     if not args.episodes.is_file():
-        from mindmap.config import ConfigError
         raise ConfigError(f"--episodes {args.episodes}: no such file (an evaluation's episodes.csv)")
     rows = check(args.checkpoint, args.episodes, args.limit, args.max_decisions)
     atomic_write_text(args.out, markdown(rows, f"Where the hand closed: {args.checkpoint.name}"))

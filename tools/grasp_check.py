@@ -28,14 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from mindmap.atomic import atomic_write_text
+from mindmap.cli import entry_point
+from mindmap.config import ConfigError
+from mindmap.evaluate import checkpoint_config, make_actor, read_episodes_csv, run_episode
+from mindmap.sim import get_task
 
-from mindmap.atomic import atomic_write_text  # noqa: E402
-from mindmap.cli import entry_point  # noqa: E402
-from mindmap.config import ConfigError  # noqa: E402
-from mindmap.evaluate import checkpoint_config, make_actor, read_episodes_csv, run_episode  # noqa: E402
-from mindmap.sim import get_task  # noqa: E402
+
+def closing(keypose, closed: np.ndarray) -> np.ndarray:
+    """Indices of the end effectors that `keypose` closes, given which are closed now (bool per effector)."""
+    return np.flatnonzero((keypose.closedness > 0.5) & ~closed)
 
 
 def expert_grasp(env):
@@ -43,9 +45,9 @@ def expert_grasp(env):
     planned from the current scene without executing anything."""
     closed = env.robot_state().closedness > 0.5
     for phase, keypose in get_task(env.spec.name).make_expert(env).plan():
-        closing = np.flatnonzero((keypose.closedness > 0.5) & ~closed)
-        if phase == "grasp" and closing.size:
-            return int(closing[0]), keypose
+        closes = closing(keypose, closed)
+        if phase == "grasp" and closes.size:
+            return int(closes[0]), keypose
     raise ValueError(f"{env.spec.name}: the expert's plan has no closing grasp keypose")
 
 
@@ -95,10 +97,10 @@ class GraspRecorder:
         if keypose is None:
             return None
         self.decisions += 1
-        closing = np.flatnonzero((keypose.closedness > 0.5) & ~self.closed)
+        closes = closing(keypose, self.closed)
         self.closed = keypose.closedness > 0.5
-        if closing.size:
-            e = int(closing[0])
+        if closes.size:
+            e = int(closes[0])
             expert_e, ref = expert_grasp(self.env)
             d = keypose.pos[e] - ref.pos[e]
             self.record = GraspRecord(self.decisions, e, expert_e, _cm(d), *np.round(d * 100, 1),

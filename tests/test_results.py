@@ -292,6 +292,8 @@ def test_reproduce_paper_table_runs_the_sweeps_without_from(tmp_path, monkeypatc
 # ---------------------------------------------------------------- tools/failure_table.py
 
 def test_failure_table_counts_reasons_per_run(tmp_path):
+    from dataclasses import replace
+
     from mindmap.config import save_config
     from mindmap.evaluate import EpisodeResult, write_episodes_csv
     from mindmap.variants import build_config
@@ -302,6 +304,11 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     mug = build_config("mug_in_drawer", "diffuser_actor", seed=2, preset="smoke",
                        overrides=["reconstruction.keep_decision_frames=true"])
     stick = build_config("stick_in_bin", "mindmap", preset="smoke")
+    first_stage, first_stage_iterations = tmp_path / "train" / "mug-first", mug.train.iterations  # mug's first stage
+    first_stage.mkdir(parents=True)
+    save_config(mug, first_stage)
+    mug = replace(mug, train=replace(mug.train, iterations=7, init_from=str(first_stage)))
+    stick = replace(stick, train=replace(stick.train, init_from=str(tmp_path / "train" / "gone")))  # cache lost
     assert TASK_VERSIONS["stick_in_bin"] == 2
     runs = {f"mug-{stage_hash(mug, 'eval')}": mug, "mug-renamed": mug,  # a name no version hashes to: "?"
             f"stick-{stage_hash(stick, 'eval', task_version=1)}": stick}  # made before stick_in_bin v2
@@ -316,12 +323,15 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
             save_config(cfg, home / name)
             write_episodes_csv(episodes, home / name / "episodes.csv")
     lines = tool.failure_table(cache, results).splitlines()
-    assert lines[0] == ("| task | variant | seed | task v | demos | map tokens | options | episodes | success "
-                        "| not_picked | wrong_target |")
+    assert lines[0] == ("| task | variant | seed | task v | demos | map tokens | options | iterations | episodes "
+                        "| success | not_picked | wrong_target |")
+    mug_row = ("| mug_in_drawer | diffuser_actor | 2 | {} | 2 | - | keep_decision_frames | "
+               f"{7 + first_stage_iterations} |")
     assert lines[2:] == [
-        "| mug_in_drawer | diffuser_actor | 2 | 1 | 2 | - | keep_decision_frames | 4 | 1 (25 %) | 2 | 1 |",
-        "| mug_in_drawer | diffuser_actor | 2 | ? | 2 | - | keep_decision_frames | 4 | 1 (25 %) | 2 | 1 |",
-        f"| stick_in_bin | mindmap | 0 | 1 | 2 | {stick.reconstruction.num_vertices} | - | 4 | 1 (25 %) | 2 | 1 |"]
+        mug_row.format(1) + " 4 | 1 (25 %) | 2 | 1 |",
+        mug_row.format("?") + " 4 | 1 (25 %) | 2 | 1 |",
+        f"| stick_in_bin | mindmap | 0 | 1 | 2 | {stick.reconstruction.num_vertices} | - | {stick.train.iterations}+? "
+        "| 4 | 1 (25 %) | 2 | 1 |"]
     assert tool.main(["--cache", str(tmp_path / "nowhere"), "--results", str(tmp_path / "nowhere")]) == 2
 
 

@@ -6,8 +6,9 @@ Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evalu
 in <results>/*/episodes/*/episodes.csv, each with the run's config.json beside it; a run found in both counts once.
 One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names the run's
 directory, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
-no map; options: the config.LATER_FIELDS off their default): successes, then the count of each failure reason
-any run reported.
+no map; options: the config.LATER_FIELDS off their default; iterations: the training's, with every stage its
+train.init_from chain warm-started from, `+?` where an earlier stage's config is gone): successes, then the
+count of each failure reason any run reported.
 """
 from __future__ import annotations
 
@@ -28,6 +29,18 @@ def task_version(cfg, directory: str) -> str:
     return "?"
 
 
+def training_iterations(cfg) -> str:
+    """Iterations behind the run's weights: its own plus those of each checkpoint train.init_from started from."""
+    total, source = cfg.train.iterations, cfg.train.init_from
+    while source:
+        directory = Path(source) if Path(source).suffix != ".pt" else Path(source).parent
+        if not (directory / "config.json").is_file():
+            return f"{total}+?"
+        earlier = load_config(directory)
+        total, source = total + earlier.train.iterations, earlier.train.init_from
+    return str(total)
+
+
 def episode_files(cache: Path, results: Path | None = None) -> list[Path]:
     """Each run's episodes.csv, the cache's copy first; one per run directory name (task-variant-seed-hash)."""
     found = {}
@@ -45,12 +58,14 @@ def failure_table(cache: Path, results: Path | None = None) -> str:
         tokens = str(cfg.reconstruction.num_vertices) if "mesh" in cfg.model.inputs else "-"
         options = ", ".join(key.split(".")[1] for key in later_fields_set(cfg)) or "-"
         runs.append((cfg.task.name, cfg.variant, cfg.seed, task_version(cfg, path.parent.name), cfg.task.num_demos,
-                     tokens, options, len(episodes), sum(e.success for e in episodes), failure_counts(episodes)))
+                     tokens, options, training_iterations(cfg), len(episodes), sum(e.success for e in episodes),
+                     failure_counts(episodes)))
     columns = sorted({reason for *_, reasons in runs for reason in reasons})
-    lines = ["| task | variant | seed | task v | demos | map tokens | options | episodes | success | "
-             + " | ".join(columns) + " |", "|---|---|---|---|---|---|---|---|---|" + "---|" * len(columns)]
-    for task, variant, seed, version, demos, tokens, options, n, wins, reasons in sorted(runs, key=lambda r: r[:7]):
-        cells = [task, variant, str(seed), version, str(demos), tokens, options, str(n),
+    lines = ["| task | variant | seed | task v | demos | map tokens | options | iterations | episodes | success | "
+             + " | ".join(columns) + " |", "|---" * 10 + "|" + "---|" * len(columns)]
+    for task, variant, seed, version, demos, tokens, options, iterations, n, wins, reasons in sorted(
+            runs, key=lambda r: r[:8]):
+        cells = [task, variant, str(seed), version, str(demos), tokens, options, iterations, str(n),
                  f"{wins} ({100 * wins / max(n, 1):.0f} %)"]
         lines.append("| " + " | ".join(cells + [str(reasons.get(c, 0)) for c in columns]) + " |")
     return "\n".join(lines) + "\n"

@@ -6,8 +6,8 @@ Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evalu
 in <results>/*/episodes/*/episodes.csv, each with the run's config.json beside it; a run found in both counts once.
 One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names the run's
 directory, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
-no map; options: the config.LATER_FIELDS off their default; iterations: the training's, with every stage its
-train.init_from chain warm-started from, `+?` where an earlier stage's config is gone): successes, then the
+no map; options: the config.LATER_FIELDS off their default; iterations: the run's training plus every earlier
+stage its train.init_from chain names, `+?` where an earlier stage's config is gone): successes, then the
 count of each failure reason any run reported.
 """
 from __future__ import annotations

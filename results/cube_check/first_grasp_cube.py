@@ -1,6 +1,6 @@
 """Which cube did the policy's first grasp go for? tools/grasp_check.py reports the first closing keypose relative
-to the expert's grasp of the green cube (the first to stack); this adds, per row, the cube whose spawn point
-(world xy, metres, from the episode's seed) is nearest that keypose, and the distance to it.
+to the expert's grasp of the green cube (the first to stack); this counts, per report, the cube whose spawn point
+(world xy, metres, from the episode's seed) is nearest that keypose, and how often it was within 2.5 cm of it.
 
     .venv/bin/python results/cube_check/first_grasp_cube.py results/grasp_check/cube_stacking-<name>.md ...
 

@@ -2,10 +2,11 @@
 frame's feature patch that each cube covers most is collected over N evaluation seeds, and a leave-one-out
 nearest-centroid classifier names the colour from (a) the raw DINOv2 ViT-S/14 channels (384), (b) the task's PCA
 projection that the policy reads (features.dim of the dataset, 64 at the cpu preset) and (c) the patch mean colour
-(the `rgb` extractor, the no_vfm input). Features are each standardised per channel over the patches first, so
-(b) is compared the way a linear layer could see it.
+(the `rgb` extractor, the no_vfm input). Each channel is standardised over the patches first, so no
+channel weighs in the distance by its scale alone.
 
-    .venv/bin/python results/cube_check/colour_probe.py runs/dataset/cube_stacking-<hash> N > results/cube_check/colour_probe.md
+    .venv/bin/python results/cube_check/colour_probe.py runs/dataset/cube_stacking-<hash> N 2>/dev/null | grep -v gym \
+        > results/cube_check/colour_probe.md      # robosuite's import prints a gym warning on stdout
 
 Grid: the dataset's features.input_size / 14 patches a side (9 x 9 at the cpu preset, 126 px from the 128 px frame),
 patch (i, j) covering image rows and columns [i, i + 1) x frame size / grid. A cube counts when it covers at least

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
-from mindmap.config import TASK_VERSIONS, later_fields_set, load_config, stage_hash
+from mindmap.config import TASK_VERSIONS, later_fields_set, load_config, stage_hash, warm_start_iterations
 from mindmap.evaluate import failure_counts, read_episodes_csv
 
 
@@ -31,14 +31,8 @@ def task_version(cfg, directory: str) -> str:
 
 def training_iterations(cfg) -> str:
     """Iterations behind the run's weights: its own plus those of each checkpoint train.init_from started from."""
-    total, source = cfg.train.iterations, cfg.train.init_from
-    while source:
-        directory = Path(source) if Path(source).suffix != ".pt" else Path(source).parent
-        if not (directory / "config.json").is_file():
-            return f"{total}+?"
-        earlier = load_config(directory)
-        total, source = total + earlier.train.iterations, earlier.train.init_from
-    return str(total)
+    earlier, complete = warm_start_iterations(cfg)
+    return f"{cfg.train.iterations + earlier}" + ("" if complete else "+?")
 
 
 def episode_files(cache: Path, results: Path | None = None) -> list[Path]:

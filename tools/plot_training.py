@@ -36,14 +36,10 @@ def running_mean(x: np.ndarray, window: int) -> np.ndarray:
 
 
 def warm_start_offset(run: Path) -> int:
-    """Iterations of the run this one was warm-started from (train.init_from), so a second stage is drawn
-    after its first; 0 for a run trained from scratch or whose parent is gone."""
-    from mindmap.config import load_config
-    if not (run / "config.json").is_file():
-        return 0
-    parent = load_config(run).train.init_from
-    parent = Path(parent).parent if parent.endswith(".pt") else Path(parent)
-    return load_config(parent).train.iterations if parent.name and (parent / "config.json").is_file() else 0
+    """Iterations of the stages this run was warm-started from (train.init_from, followed back), so a later stage
+    is drawn after the earlier ones; 0 for a run trained from scratch or whose parent is gone."""
+    from mindmap.config import load_config, warm_start_iterations
+    return warm_start_iterations(load_config(run))[0] if (run / "config.json").is_file() else 0
 
 
 def main(argv=None) -> int:

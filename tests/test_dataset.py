@@ -196,6 +196,16 @@ def test_robot_cells_follow_the_token_order():
     assert np.flatnonzero(robot_cells(mask, 9, 9)).tolist() == [0, 4 * 9 + 1, 80]
 
 
+def test_cell_share_is_the_covered_fraction_of_each_cell():
+    from mindmap.data.tokens import cell_share
+    mask = np.zeros((10, 10), bool)
+    mask[:5, :5] = True       # cell (0, 0) of a 2 x 2 grid exactly
+    mask[5:, 5] = True        # one column of cell (1, 1)'s five
+    assert np.allclose(cell_share(mask, 2, 2), [[1.0, 0.0], [0.0, 0.2]])
+    uneven = np.ones((7, 7), bool)  # cells of 3 and 4 pixels (floored edges) are each full
+    assert np.allclose(cell_share(uneven, 2, 2), 1.0)
+
+
 def test_external_tokens_without_the_robot(tmp_path):
     """model.external_without_robot masks exactly the external tokens whose cell shows the robot."""
     from mindmap.data.tokens import robot_cells

@@ -149,6 +149,23 @@ def test_failure_reasons_tell_never_picked_from_dropped(cube_env):
     assert env.failure_reason() == "dropped_object"
 
 
+def test_spawn_order_swaps_cubes_in_the_same_scene(cube_env):
+    """spawn_order permutes which cube takes which sampled pose: the same seed, red and green exchanged."""
+    env = cube_env
+    env.reset(3)
+    normal = {c: env.cube_pos(c) for c in ("red", "green", "blue")}
+    env.spawn_order = ("green", "red", "blue")
+    try:
+        env.reset(3)
+        swapped = {c: env.cube_pos(c) for c in ("red", "green", "blue")}
+        assert np.allclose(env.spawn_xy["green"], normal["red"][:2], atol=1e-3)
+    finally:
+        del env.spawn_order  # back to the class's order for the other tests
+    np.testing.assert_allclose(swapped["green"], normal["red"], atol=1e-3)
+    np.testing.assert_allclose(swapped["red"], normal["green"], atol=1e-3)
+    np.testing.assert_allclose(swapped["blue"], normal["blue"], atol=1e-3)
+
+
 COLD_SCRIPT = r"""
 import json, numpy as np
 from mindmap.config import TaskConfig

@@ -41,13 +41,17 @@ def backproject_feature_pixels(depth: np.ndarray, features: np.ndarray, intrinsi
     return xyz, feat, valid
 
 
+def cell_share(mask: np.ndarray, h: int, w: int) -> np.ndarray:
+    """(h, w) share of the True pixels of an (H, W) mask in each feature cell; cell edges at floor(k * H / h)."""
+    height, width = mask.shape
+    rows, cols = np.linspace(0, height, h + 1).astype(int), np.linspace(0, width, w + 1).astype(int)
+    hits = np.add.reduceat(np.add.reduceat(np.asarray(mask, np.int64), rows[:-1], axis=0), cols[:-1], axis=1)
+    return hits / np.outer(np.diff(rows), np.diff(cols))
+
+
 def robot_cells(robot_mask: np.ndarray, h: int, w: int) -> np.ndarray:
     """(h*w,) bool, row-major like the tokens: feature cell (i, j) of an (H, W) image shows any robot pixel."""
-    height, width = robot_mask.shape
-    rows, cols = np.linspace(0, height, h + 1).astype(int), np.linspace(0, width, w + 1).astype(int)
-    hit = np.logical_or.reduceat(np.logical_or.reduceat(np.asarray(robot_mask, bool), rows[:-1], axis=0),
-                                 cols[:-1], axis=1)
-    return hit.reshape(-1)
+    return (cell_share(robot_mask, h, w) > 0).reshape(-1)
 
 
 def keypose_arrays(pos, quat, closedness, head_yaw) -> dict:

@@ -9,7 +9,8 @@ channel weighs in the distance by its scale alone.
         > results/cube_check/colour_probe.md      # robosuite's import prints a gym warning on stdout
 
 Grid: the dataset's features.input_size / 14 patches a side (9 x 9 at the cpu preset, 126 px from the 128 px frame),
-patch (i, j) covering image rows and columns [i, i + 1) x frame size / grid. A cube counts when it covers at least
+patch (i, j) covering image rows and columns [i, i + 1) x frame size / grid, edges floored as for the
+tokens' robot cells (mindmap.data.tokens.cell_share). A cube counts when it covers at least
 MIN_COVER of some patch; the table also gives how much of its best patch a cube covers.
 """
 import sys
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mindmap.config import load_config
+from mindmap.data.tokens import cell_share
 from mindmap.features import make_extractor
 from mindmap.features.pca import PCA
 from mindmap.sim.arm.cube_stacking import ORDER, make_env, make_expert
@@ -28,13 +30,6 @@ from mindmap.sim.robosuite_env import geoms_of_bodies, render_camera
 
 
 MIN_COVER = 0.15
-
-
-def patch_cover(mask: np.ndarray, grid: int) -> np.ndarray:
-    """(grid, grid) share of each patch's pixels that are True."""
-    edges = np.linspace(0, mask.shape[0], grid + 1).round().astype(int)
-    return np.array([[mask[edges[i]:edges[i + 1], edges[j]:edges[j + 1]].mean() for j in range(grid)]
-                     for i in range(grid)])
 
 
 def loo_predictions(x: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -66,7 +61,7 @@ try:
             body = env.sim.model.body_name2id(env.cubes[colour].root_body)
             mask = render_camera(env.sim, env.ego_camera, env.image_size, env._robot_geoms,
                                  geoms_of_bodies(env.sim.model, {body})).cue_mask
-            cover = patch_cover(mask, grid)
+            cover = cell_share(mask, grid, grid)
             samples["cover " + colour].append(cover.max())
             if cover.max() < MIN_COVER:
                 continue

@@ -21,6 +21,8 @@ COLOURS = {"red": (0.85, 0.1, 0.1, 1), "green": (0.1, 0.75, 0.2, 1), "blue": (0.
 
 
 class CubeStackingEnv(PandaTaskEnv):
+    spawn_order = ORDER  # colour of each sampled spawn pose in turn; a permutation swaps cubes in the same scene
+
     def build_objects(self) -> list:
         from robosuite.models.objects import BoxObject
         self.cubes = {c: BoxObject(name=f"cube_{c}", size=[HALF] * 3, rgba=COLOURS[c], density=300.0,
@@ -38,11 +40,11 @@ class CubeStackingEnv(PandaTaskEnv):
             tries += 1
             if tries % 200 == 0:  # the first points can leave no room for the last: start over
                 points = []
-        for colour, p in zip(ORDER, points):
+        for colour, p in zip(self.spawn_order, points):
             yaw = rng.uniform(-np.pi / 6, np.pi / 6)
             self.set_free_pose(self.cubes[colour], [p[0], p[1], TABLE_TOP + HALF + 0.001],
                                [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-        self.spawn_xy = {colour: np.array(p) for colour, p in zip(ORDER, points)}  # for failure_reason
+        self.spawn_xy = {colour: np.array(p) for colour, p in zip(self.spawn_order, points)}  # for failure_reason
         self.placed = ["red"]  # colours forming the stack so far (updated by the expert's plan)
 
     def cube_pos(self, colour: str) -> np.ndarray:

@@ -11,11 +11,12 @@ from mindmap.pipeline import train_stage
 from mindmap.sweep import warm_started
 from mindmap.variants import WARM_START_ITERATIONS, build_config
 
-parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-parser.add_argument("variant")
-parser.add_argument("seed", type=int)
-parser.add_argument("--cache", type=Path, default=Path("runs"))
-args = parser.parse_args()
-cfg = build_config(task="cube_stacking", variant=args.variant, seed=args.seed, preset="cpu")
-train_stage(cfg, args.cache)
-print(train_stage(warm_started(cfg, WARM_START_ITERATIONS["cpu"], args.cache), args.cache), flush=True)
+if __name__ == "__main__":  # demo workers are spawned processes that import this file
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("variant")
+    parser.add_argument("seed", type=int)
+    parser.add_argument("--cache", type=Path, default=Path("runs"))
+    args = parser.parse_args()
+    cfg = build_config(task="cube_stacking", variant=args.variant, seed=args.seed, preset="cpu")
+    train_stage(cfg, args.cache)
+    print(train_stage(warm_started(cfg, WARM_START_ITERATIONS["cpu"], args.cache), args.cache), flush=True)

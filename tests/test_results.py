@@ -544,3 +544,42 @@ def test_feature_stability_measures_how_far_blending_smooths_map_features():
     assert whole["overwrite"].mean() < 0.5 * whole[tool.REFERENCE].mean()  # one surface's voxel vs two surfaces'
     for region in noisy.values():
         assert region["ema"].mean() < 0.5 * region["overwrite"].mean()
+
+
+# ---------------------------------------------------------------- results/cube_swap/swap_test.py
+
+def _swap_test_module():
+    spec = importlib.util.spec_from_file_location("swap_test", ROOT / "results" / "cube_swap" / "swap_test.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool
+
+
+def test_swap_test_classes_a_grasp_by_colour_or_place():
+    tool = _swap_test_module()
+    red_here, green_here, blue_here = (0, "red", 1.0, 4, None), (0, "green", 1.0, 4, None), (2, "blue", 1.0, 4, None)
+    green_there = (1, "green", 1.0, 4, None)
+    assert tool.classify(green_here, green_there) == "colour"   # another place, the same colour
+    assert tool.classify(red_here, green_here) == "place"       # the same place, the other colour
+    assert tool.classify(blue_here, blue_here) == "blue"
+    assert tool.classify(red_here, blue_here) == "other"
+    assert tool.classify(red_here, (0, "green", 7.0, 4, None)) == "far" and tool.classify(None, red_here) == "far"
+
+
+@pytest.mark.slow
+def test_swap_test_sees_the_expert_follow_the_colour():
+    """The expert grasps green wherever it is: in the exchanged scene at red's old place, so "colour"."""
+    from mindmap.evaluate import ExpertActor
+    from mindmap.sim import get_task
+    from mindmap.sim.arm.cube_stacking import ORDER
+    from mindmap.variants import build_config
+    tool = _swap_test_module()
+    cfg = build_config("cube_stacking", preset="smoke")
+    env = get_task("cube_stacking").make_env(cfg.task)
+    try:
+        recorder = tool.FirstGrasp(ExpertActor(env), env, 8)
+        normal, swapped = (tool.first_grasp(env, recorder, 5, cfg, order) for order in (ORDER, tool.SWAPPED))
+    finally:
+        env.close()
+    assert normal[1] == swapped[1] == "green" and normal[0] == 1 and swapped[0] == 0, (normal, swapped)
+    assert max(normal[2], swapped[2]) < 1.0 and tool.classify(normal, swapped) == "colour"

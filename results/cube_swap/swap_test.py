@@ -65,32 +65,42 @@ def classify(normal, swapped) -> str:
     return "colour" if normal[1] == swapped[1] else "other"
 
 
-checkpoint, episodes = Path(sys.argv[1]), int(sys.argv[2])
-cfg = checkpoint_config(checkpoint, [])
-env, actor = make_actor(cfg, "policy", checkpoint)
-recorder, rows = FirstGrasp(actor, env, 25), []
-try:
-    for seed in range(cfg.eval.seed_offset, cfg.eval.seed_offset + episodes):
-        normal, swapped = (first_grasp(env, recorder, seed, cfg, order) for order in (ORDER, SWAPPED))
-        moved = "-" if normal is None or swapped is None else round(100 * float(np.linalg.norm(normal[4] - swapped[4])), 1)
-        rows.append((seed, normal, swapped, moved, classify(normal, swapped)))
-        print(rows[-1], file=sys.stderr, flush=True)
-finally:
-    env.close()
+def swap_test(checkpoint: Path, episodes: int) -> list[tuple]:
+    """Per seed: (seed, first grasp as evaluated, first grasp exchanged, cm between the two, class)."""
+    cfg = checkpoint_config(checkpoint, [])
+    env, actor = make_actor(cfg, "policy", checkpoint)
+    recorder, rows = FirstGrasp(actor, env, 25), []
+    try:
+        for seed in range(cfg.eval.seed_offset, cfg.eval.seed_offset + episodes):
+            normal, swapped = (first_grasp(env, recorder, seed, cfg, order) for order in (ORDER, SWAPPED))
+            moved = "-" if normal is None or swapped is None else round(
+                100 * float(np.linalg.norm(normal[4] - swapped[4])), 1)
+            rows.append((seed, normal, swapped, moved, classify(normal, swapped)))
+            print(rows[-1], file=sys.stderr, flush=True)
+    finally:
+        env.close()
+    return rows
 
 
-def cell(g):
+def cell(g) -> str:
     return "never closed" if g is None else f"{g[1]} {g[2]} cm (decision {g[3]})"
 
 
-kinds = Counter(r[4] for r in rows)
-colours = Counter(r[1][1] for r in rows if r[4] == "colour")
-print(f"# Swap test: {checkpoint.name}\n\n{episodes} evaluation seeds from {cfg.eval.seed_offset}, each replayed to "
-      "its first grasp as evaluated and with red and green exchanged (results/cube_swap/swap_test.py).\n")
-print("| follows | seeds |\n|---|---|")
-for kind in ("colour", "place", "blue", "other", "far"):
-    extra = f" ({', '.join(f'{c} {n}' for c, n in sorted(colours.items()))})" if kind == "colour" and colours else ""
-    print(f"| {kind} | {kinds[kind]}{extra} |")
-print("\n| seed | as evaluated: nearest cube | exchanged: nearest cube | grasp moved cm | follows |\n|---|---|---|---|---|")
-for seed, normal, swapped, moved, kind in rows:
-    print(f"| {seed} | {cell(normal)} | {cell(swapped)} | {moved} | {kind} |")
+def report(checkpoint: Path, rows: list[tuple]) -> str:
+    kinds = Counter(r[4] for r in rows)
+    colours = Counter(r[1][1] for r in rows if r[4] == "colour")
+    lines = [f"# Swap test: {checkpoint.name}", "", f"{len(rows)} evaluation seeds from {rows[0][0]}, each replayed to "
+             "its first grasp as evaluated and with red and green exchanged (results/cube_swap/swap_test.py).", "",
+             "| follows | seeds |", "|---|---|"]
+    for kind in ("colour", "place", "blue", "other", "far"):
+        extra = f" ({', '.join(f'{c} {n}' for c, n in sorted(colours.items()))})" if kind == "colour" and colours else ""
+        lines.append(f"| {kind} | {kinds[kind]}{extra} |")
+    lines += ["", "| seed | as evaluated: nearest cube | exchanged: nearest cube | grasp moved cm | follows |",
+              "|---|---|---|---|---|"]
+    lines += [f"| {seed} | {cell(n)} | {cell(s)} | {moved} | {kind} |" for seed, n, s, moved, kind in rows]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    checkpoint = Path(sys.argv[1])
+    print(report(checkpoint, swap_test(checkpoint, int(sys.argv[2]))))

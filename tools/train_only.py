@@ -1,0 +1,41 @@
+"""Train one run of the cpu protocol without evaluating it: demos -> dataset -> training, into the config-hash cache,
+so the directories are the ones `python -m mindmap.sweep` makes (and a later sweep evaluates them without training
+again). As the sweep: two stages (the preset's iterations, then variants.WARM_START_ITERATIONS more warm-started)
+unless a --set train.init_from makes this run a second stage itself. Rebuilds a published checkpoint on a machine
+whose runs/ is gone, for the replay tools (tools/grasp_check.py, results/cube_swap/swap_test.py).
+
+    .venv/bin/python tools/train_only.py --task cube_stacking --variant mindmap --seed 1
+    .venv/bin/python tools/train_only.py --task cube_stacking --variant mindmap --seed 1 \
+        --set train.iterations=12000 --set train.init_from=runs/train/<dir>     # results/cube_longer's checkpoints
+"""
+import argparse
+from pathlib import Path
+
+from mindmap.cli import entry_point
+from mindmap.pipeline import train_stage
+from mindmap.sweep import warm_started
+from mindmap.variants import WARM_START_ITERATIONS, build_config
+
+
+@entry_point
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--variant", required=True)
+    parser.add_argument("--seed", type=int, required=True)
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE")
+    parser.add_argument("--cache", type=Path, default=Path("runs"))
+    args = parser.parse_args(argv)
+    cfg = build_config(task=args.task, variant=args.variant, seed=args.seed, preset=args.preset,
+                       overrides=args.overrides)
+    warm_start = WARM_START_ITERATIONS.get(args.preset, 0)
+    if warm_start and not cfg.train.init_from:  # the sweep's rule: a run starting from a checkpoint is one stage
+        train_stage(cfg, args.cache)
+        cfg = warm_started(cfg, warm_start, args.cache)
+    print(train_stage(cfg, args.cache), flush=True)
+    return 0
+
+
+if __name__ == "__main__":  # demo and dataset workers are spawned processes that import this file
+    raise SystemExit(main())

@@ -53,6 +53,7 @@ class FeaturesConfig:
     input_size: int = 224             # pixels fed to the VFM (a multiple of its patch size)
     dim: int = 0                      # PCA channels before fusion; 0 keeps full features
     batch_size: int = 16
+    append_colour: bool = False       # add each feature cell's mean RGB after the PCA (DINOv2 is colour-jitter trained)
 
 
 @dataclass(frozen=True)
@@ -143,7 +144,7 @@ STAGE_DEPENDENCIES = {
 # Fields added after runs were cached and published, with their defaults: a config that keeps the default
 # hashes as before the field existed, so caches and runs.csv rows stay valid (add new fields here).
 LATER_FIELDS = {"model.external_without_robot": False, "reconstruction.keep_decision_frames": False,
-                "model.external_grid_scale": 1}
+                "model.external_grid_scale": 1, "features.append_colour": False}
 
 
 def later_fields_set(cfg: ExperimentConfig) -> list[str]:

@@ -222,6 +222,27 @@ def test_external_tokens_without_the_robot(tmp_path):
     assert not (masks[True] & robot).any() and np.array_equal(masks[True], masks[False] & ~robot)
 
 
+def test_append_colour_adds_each_cells_mean_colour_to_every_stream(tmp_path):
+    """features.append_colour: the ego and map tokens carry the same features plus three channels, the ego cell's
+    centred mean RGB x COLOUR_SCALE; the default leaves the dataset's hash and features as they were."""
+    from mindmap.data.tokens import COLOUR_SCALE
+    from mindmap.pipeline import stage_dir
+    ep = synthetic_episode(0)
+    write_episode(tmp_path / "demos" / episode_filename(0), ep)
+    plain, coloured = config(), config(**{"features.append_colour": "true"})
+    assert stage_dir(plain, tmp_path, "dataset") == stage_dir(config(**{"features.append_colour": "false"}),
+                                                              tmp_path, "dataset") != stage_dir(coloured, tmp_path, "dataset")
+    dirs = {flag: build_dataset(cfg, tmp_path / "demos", tmp_path / f"ds{flag}", progress=False)
+            for flag, cfg in ((False, plain), (True, coloured))}
+    assert load_meta(dirs[True])["feature_dim"] == load_meta(dirs[False])["feature_dim"] + 3
+    a, b = (KeyposeDataset(dirs[flag], "all").arrays for flag in (False, True))
+    assert np.array_equal(b["rgbd_feat"][..., :-3], a["rgbd_feat"]) and b["mesh_feat"].shape[-1] == a["mesh_feat"].shape[-1] + 3
+    h = 56 // 14
+    frame = ep.ego.rgb[int(b["frame"][0])].astype(np.float64) / 255  # SIZE x SIZE, SIZE a multiple of h
+    cells = frame.reshape(h, SIZE // h, h, SIZE // h, 3).mean(axis=(1, 3)).reshape(h * h, 3)
+    np.testing.assert_allclose(b["rgbd_feat"][0, :, -3:], COLOUR_SCALE * (cells - 0.5), atol=1e-3)
+
+
 def test_external_grid_scale_refines_only_the_external_grid(tmp_path):
     """model.external_grid_scale=2 gives 4x the external tokens of the same image, each 2x2 block averaging to the
     coarse cell (patch-mean colour is linear), and leaves the ego tokens as they were."""

@@ -26,7 +26,7 @@ from tqdm import tqdm
 from mindmap.atomic import atomic_write_bytes
 from mindmap.config import ExperimentConfig, save_config
 from mindmap.data.demo_file import list_episodes, read_episode, read_seed
-from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays
+from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays, token_feature_dim
 from mindmap.features import make_extractor
 from mindmap.features.pca import PCA, fit as fit_pca
 from mindmap.parallel import default_workers, episode_pool, in_order
@@ -197,7 +197,7 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
             num_samples += len(data["frame"])
     data_bytes = sum(p.stat().st_size for p in partial.glob("episode_*.npz"))
     wall = time.perf_counter() - start
-    meta = {"task": cfg.task.name, "feature_dim": cfg.features.dim if pca_path else extractor_dim,
+    meta = {"task": cfg.task.name, "feature_dim": token_feature_dim(cfg.features, extractor_dim),
             "num_eef": spec.num_eef, "has_head": spec.has_head, "workspace": list(spec.workspace), "episodes": episodes,
             "num_samples": num_samples, "bytes_per_sample": data_bytes / max(num_samples, 1),
             "frames": frames, "wall_s": wall, "frames_per_s": frames / max(wall, 1e-9),

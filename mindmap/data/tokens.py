@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from mindmap.config import ConfigError, ExperimentConfig
+from mindmap.config import ConfigError, ExperimentConfig, FeaturesConfig
 from mindmap.features import FeatureExtractor, feature_pixel_centres, make_extractor
 from mindmap.features.pca import PCA
 from mindmap.policy.geometry import quat_to_rot6d
@@ -39,6 +39,24 @@ def backproject_feature_pixels(depth: np.ndarray, features: np.ndarray, intrinsi
     xyz[~valid] = 0.0
     feat = np.where(valid[:, None], feat, 0.0).astype(np.float32)
     return xyz, feat, valid
+
+
+COLOUR_SCALE = 4.0  # centred mean RGB x 4: a patch's colour spread (~0.2) near the median PCA channel's (~1)
+
+
+def token_feature_dim(features: FeaturesConfig, extractor_dim: int) -> int:
+    """Channels of a token's feature: the PCA's (features.dim, when it reduces) or the extractor's, plus the
+    appended colour's three."""
+    reduced = features.dim if 0 < features.dim < extractor_dim else extractor_dim
+    return reduced + 3 * features.append_colour
+
+
+def cell_colours(rgb: np.ndarray, h: int, w: int) -> np.ndarray:
+    """uint8 (B,H,W,3) -> float32 (B,h,w,3): each feature cell's mean colour in [0, 1], centred and scaled by
+    COLOUR_SCALE (adaptive average pooling over the cell's pixels)."""
+    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float().div_(255.0)
+    pooled = torch.nn.functional.adaptive_avg_pool2d(x, (h, w)).permute(0, 2, 3, 1).numpy()
+    return (COLOUR_SCALE * (pooled - 0.5)).astype(np.float32)
 
 
 def cell_share(mask: np.ndarray, h: int, w: int) -> np.ndarray:
@@ -86,15 +104,18 @@ class TokenBuilder:
         # a finer external grid: the same image fed to the same model at scale x input_size
         self.external_extractor = (self.extractor.resized(cfg.features.input_size * scale) if scale > 1
                                    else self.extractor)
-        self.feature_dim = pca.dim if pca is not None else self.extractor.dim
+        self.feature_dim = (pca.dim if pca is not None else self.extractor.dim) + 3 * cfg.features.append_colour
         self.recon = FeatureTSDF(cfg.reconstruction, feature_dim=self.feature_dim, workspace=spec.workspace)
 
     def features(self, rgb: np.ndarray, extractor: FeatureExtractor | None = None) -> np.ndarray:
-        """uint8 (B,H,W,3) -> float32 (B,h,w,C) after the optional PCA (the ego extractor unless given)."""
+        """uint8 (B,H,W,3) -> float32 (B,h,w,C) after the optional PCA (the ego extractor unless given), with
+        features.append_colour the cells' colours (cell_colours) as the last three channels."""
         feats = (extractor or self.extractor).extract(rgb)
+        b, h, w, c = feats.shape
         if self.pca is not None:
-            b, h, w, c = feats.shape
             feats = self.pca.transform(feats.reshape(-1, c)).reshape(b, h, w, -1)
+        if self.cfg.features.append_colour:
+            feats = np.concatenate([feats, cell_colours(rgb, h, w)], axis=-1)
         return feats.astype(np.float32)
 
     def reset(self) -> None:

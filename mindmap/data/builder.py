@@ -197,7 +197,8 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
             num_samples += len(data["frame"])
     data_bytes = sum(p.stat().st_size for p in partial.glob("episode_*.npz"))
     wall = time.perf_counter() - start
-    meta = {"task": cfg.task.name, "feature_dim": token_feature_dim(cfg.features, extractor_dim),
+    feature_dim = token_feature_dim(cfg.features, cfg.features.dim if pca_path else extractor_dim)
+    meta = {"task": cfg.task.name, "feature_dim": feature_dim,
             "num_eef": spec.num_eef, "has_head": spec.has_head, "workspace": list(spec.workspace), "episodes": episodes,
             "num_samples": num_samples, "bytes_per_sample": data_bytes / max(num_samples, 1),
             "frames": frames, "wall_s": wall, "frames_per_s": frames / max(wall, 1e-9),

@@ -44,11 +44,10 @@ def backproject_feature_pixels(depth: np.ndarray, features: np.ndarray, intrinsi
 COLOUR_SCALE = 4.0  # centred mean RGB x 4: a patch's colour spread (~0.2) near the median PCA channel's (~1)
 
 
-def token_feature_dim(features: FeaturesConfig, extractor_dim: int) -> int:
-    """Channels of a token's feature: the PCA's (features.dim, when it reduces) or the extractor's, plus the
-    appended colour's three."""
-    reduced = features.dim if 0 < features.dim < extractor_dim else extractor_dim
-    return reduced + 3 * features.append_colour
+def token_feature_dim(features: FeaturesConfig, reduced_dim: int) -> int:
+    """Channels of a token's feature: the PCA's or, without one, the extractor's (reduced_dim), plus the appended
+    colour's three."""
+    return reduced_dim + 3 * features.append_colour
 
 
 def cell_colours(rgb: np.ndarray, h: int, w: int) -> np.ndarray:
@@ -104,7 +103,7 @@ class TokenBuilder:
         # a finer external grid: the same image fed to the same model at scale x input_size
         self.external_extractor = (self.extractor.resized(cfg.features.input_size * scale) if scale > 1
                                    else self.extractor)
-        self.feature_dim = (pca.dim if pca is not None else self.extractor.dim) + 3 * cfg.features.append_colour
+        self.feature_dim = token_feature_dim(cfg.features, pca.dim if pca is not None else self.extractor.dim)
         self.recon = FeatureTSDF(cfg.reconstruction, feature_dim=self.feature_dim, workspace=spec.workspace)
 
     def features(self, rgb: np.ndarray, extractor: FeatureExtractor | None = None) -> np.ndarray:

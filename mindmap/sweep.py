@@ -62,6 +62,14 @@ def warm_started(cfg: ExperimentConfig, iterations: int, cache: Path) -> Experim
     return replace(cfg, train=replace(cfg.train, iterations=iterations, init_from=str(stage_dir(cfg, cache, "train"))))
 
 
+def training_stages(cfg: ExperimentConfig, warm_start: int, cache: Path) -> list[ExperimentConfig]:
+    """The configs a run trains, in order: [cfg], or with warm_start iterations [cfg, its warm-started second stage]
+    (a run that already starts from a checkpoint is a second stage itself)."""
+    if warm_start and not cfg.train.init_from:
+        return [cfg, warm_started(cfg, warm_start, cache)]
+    return [cfg]
+
+
 def _unique(items: list[str]) -> list[str]:
     return list(dict.fromkeys(items))
 
@@ -100,11 +108,10 @@ def main(argv: list[str] | None = None) -> int:
         raise ConfigError(f"--warm-start {warm_start}: expected a number of iterations, or 0 for one stage")
     first_stage, planned = {}, []  # first_stage: a run's config JSON -> its first training stage's config JSON
     for cfg in configs:
-        if warm_start and not cfg.train.init_from:  # one already starting from a checkpoint is a second stage itself
-            final = warm_started(cfg, warm_start, args.cache)
-            first_stage[to_json(final)] = to_json(cfg)
-            cfg = final
-        planned.append(cfg)
+        stages = training_stages(cfg, warm_start, args.cache)
+        if len(stages) == 2:
+            first_stage[to_json(stages[1])] = to_json(cfg)
+        planned.append(stages[-1])
     configs = planned
     if args.dry_run:
         for cfg in configs:

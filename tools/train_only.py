@@ -11,9 +11,9 @@ whose runs/ is gone, for the replay tools (tools/grasp_check.py, results/cube_sw
 import argparse
 from pathlib import Path
 
-from mindmap.cli import entry_point
+from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.pipeline import train_stage
-from mindmap.sweep import warm_started
+from mindmap.sweep import training_stages
 from mindmap.variants import WARM_START_ITERATIONS, build_config
 
 
@@ -23,17 +23,15 @@ def main(argv=None) -> int:
     parser.add_argument("--task", required=True)
     parser.add_argument("--variant", required=True)
     parser.add_argument("--seed", type=int, required=True)
-    parser.add_argument("--preset", default="cpu")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE")
+    add_config_arguments(parser)
     parser.add_argument("--cache", type=Path, default=Path("runs"))
     args = parser.parse_args(argv)
+    load_imports(args)
     cfg = build_config(task=args.task, variant=args.variant, seed=args.seed, preset=args.preset,
                        overrides=args.overrides)
-    warm_start = WARM_START_ITERATIONS.get(args.preset, 0)
-    if warm_start and not cfg.train.init_from:  # the sweep's rule: a run starting from a checkpoint is one stage
-        train_stage(cfg, args.cache)
-        cfg = warm_started(cfg, warm_start, args.cache)
-    print(train_stage(cfg, args.cache), flush=True)
+    for stage in training_stages(cfg, WARM_START_ITERATIONS.get(args.preset, 0), args.cache):
+        out = train_stage(stage, args.cache)
+    print(out, flush=True)
     return 0
 
 

@@ -272,19 +272,6 @@ def load_config(path: str | Path) -> ExperimentConfig:
     return from_json((path / "config.json" if path.is_dir() else path).read_text())
 
 
-def warm_start_iterations(cfg: ExperimentConfig) -> tuple[int, bool]:
-    """Iterations of the earlier stages whose weights `cfg` starts from (train.init_from, a checkpoint dir or a .pt
-    in one, followed back stage by stage), and whether the whole chain was found: (0, True) for a run from scratch."""
-    total, source = 0, cfg.train.init_from
-    while source:
-        directory = Path(source).parent if source.endswith(".pt") else Path(source)
-        if not (directory / "config.json").is_file():
-            return total, False
-        earlier = load_config(directory)
-        total, source = total + earlier.train.iterations, earlier.train.init_from
-    return total, True
-
-
 def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12, task_version: int | None = None) -> str:
     """Stable content hash of exactly the config parts `stage` depends on (see STAGE_DEPENDENCIES).
 

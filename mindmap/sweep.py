@@ -17,7 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from mindmap.cli import add_config_arguments, entry_point, load_imports
-from mindmap.config import ConfigError, ExperimentConfig, stage_hash, to_json
+from mindmap.config import ConfigError, ExperimentConfig, load_config, stage_hash, to_json
 from mindmap.variants import WARM_START_ITERATIONS, build_config
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
@@ -68,6 +68,42 @@ def training_stages(cfg: ExperimentConfig, warm_start: int, cache: Path) -> list
     if warm_start and not cfg.train.init_from:
         return [cfg, warm_started(cfg, warm_start, cache)]
     return [cfg]
+
+
+def earlier_stage(cfg: ExperimentConfig) -> ExperimentConfig | None:
+    """The config whose checkpoint cfg.train.init_from names (a train dir, or a .pt in one): its config.json when the
+    directory is there, else the one of the protocol's own stages of cfg (training_stages from the preset's first
+    stage) whose hash names the directory, so a run copied to results/ keeps its history on a machine without the
+    cache; None for a run from scratch, or when neither says."""
+    from mindmap.pipeline import stage_dir
+    source = cfg.train.init_from
+    if not source:
+        return None
+    directory = Path(source).parent if source.endswith(".pt") else Path(source)
+    if (directory / "config.json").is_file():
+        return load_config(directory)
+    try:
+        preset_iterations = build_config(cfg.task.name, cfg.variant, cfg.seed, cfg.preset).train.iterations
+    except ConfigError:  # a variant registered by an --import this process did not load
+        return None
+    first = replace(cfg, train=replace(cfg.train, iterations=preset_iterations, init_from=""))
+    cache = directory.parent.parent  # <cache>/train/<dir>
+    for stage in training_stages(first, WARM_START_ITERATIONS.get(cfg.preset, 0), cache):
+        if stage_dir(stage, cache, "train").name == directory.name:
+            return stage
+    return None
+
+
+def warm_start_iterations(cfg: ExperimentConfig) -> tuple[int, bool]:
+    """Iterations of the earlier stages whose weights `cfg` starts from (earlier_stage, followed back stage by
+    stage), and whether the whole chain was found: (0, True) for a run from scratch."""
+    total = 0
+    while cfg.train.init_from:
+        cfg = earlier_stage(cfg)
+        if cfg is None:
+            return total, False
+        total += cfg.train.iterations
+    return total, True
 
 
 def _unique(items: list[str]) -> list[str]:

@@ -132,3 +132,28 @@ def test_a_run_another_sweep_finished_is_reused_with_its_episodes(tmp_path, caps
     run = ["ablations", "--preset", "smoke", "--tasks", "cube_stacking", "--variants", "mindmap", "--seeds", "0",
            "--out", str(ablations), "--cache", str(cache)]
     assert main(run) == 0 and "1 already finished, 0 to do" in capsys.readouterr().out
+
+
+def test_training_history_is_found_from_the_protocols_hashes_when_the_cache_is_gone(tmp_path):
+    from dataclasses import replace
+
+    from mindmap.config import save_config
+    from mindmap.pipeline import stage_dir
+    from mindmap.sweep import training_stages, warm_start_iterations
+    from mindmap.variants import build_config
+    cache = tmp_path / "runs"  # never written: only the names in init_from survive, as in a results/ copy
+    first, second = training_stages(build_config("cube_stacking", "mindmap", seed=1), 9000, cache)
+    longer = replace(second, train=replace(second.train, iterations=12000,
+                                           init_from=str(stage_dir(second, cache, "train"))))
+    assert warm_start_iterations(first) == (0, True)
+    assert warm_start_iterations(second) == (3000, True)
+    assert warm_start_iterations(longer) == (3000 + 9000, True)  # two stages back, neither directory there
+    renamed = replace(longer, train=replace(longer.train, init_from=str(cache / "train" / "cube_stacking-mindmap-s1-x")))
+    assert warm_start_iterations(renamed) == (0, False)  # no protocol stage hashes to that name
+    other = replace(first, train=replace(first.train, iterations=1234))  # a first stage the preset does not make
+    assert warm_start_iterations(replace(second, train=replace(second.train, init_from=str(
+        stage_dir(other, cache, "train"))))) == (0, False)
+    stage_dir(other, cache, "train").mkdir(parents=True)
+    save_config(other, stage_dir(other, cache, "train"))  # with its config.json there, that is what counts
+    assert warm_start_iterations(replace(second, train=replace(second.train, init_from=str(
+        stage_dir(other, cache, "train") / "best.pt")))) == (1234, True)

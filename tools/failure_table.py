@@ -7,7 +7,8 @@ in <results>/*/episodes/*/episodes.csv, each with the run's config.json beside i
 One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names the run's
 directory, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
 no map; options: the config.LATER_FIELDS off their default; iterations: the run's training plus every earlier
-stage its train.init_from chain names, `+?` where an earlier stage's config is gone): successes, then the
+stage its train.init_from chain names, found in the cache or, when that is gone, as the protocol stage whose hash
+names it (mindmap.sweep.earlier_stage); `+?` where neither finds one): successes, then the
 count of each failure reason any run reported.
 """
 from __future__ import annotations
@@ -17,8 +18,9 @@ import sys
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
-from mindmap.config import TASK_VERSIONS, later_fields_set, load_config, stage_hash, warm_start_iterations
+from mindmap.config import TASK_VERSIONS, later_fields_set, load_config, stage_hash
 from mindmap.evaluate import failure_counts, read_episodes_csv
+from mindmap.sweep import warm_start_iterations
 
 
 def task_version(cfg, directory: str) -> str:

@@ -38,7 +38,8 @@ def running_mean(x: np.ndarray, window: int) -> np.ndarray:
 def warm_start_offset(run: Path) -> int:
     """Iterations of the stages this run was warm-started from (train.init_from, followed back), so a later stage
     is drawn after the earlier ones; 0 for a run trained from scratch or whose parent is gone."""
-    from mindmap.config import load_config, warm_start_iterations
+    from mindmap.config import load_config
+    from mindmap.sweep import warm_start_iterations
     return warm_start_iterations(load_config(run))[0] if (run / "config.json").is_file() else 0
 
 

@@ -7,8 +7,8 @@ in <results>/*/episodes/*/episodes.csv, each with the run's config.json beside i
 One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names the run's
 directory, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
 no map; options: the config.LATER_FIELDS off their default; iterations: the run's training plus every earlier
-stage its train.init_from chain names, found in the cache or, when that is gone, as the protocol stage whose hash
-names it (mindmap.sweep.earlier_stage); `+?` where neither finds one): successes, then the
+stage its train.init_from chain names, found in the cache or, when that is gone, as the run found here or the protocol
+stage whose training hash names it (mindmap.sweep.earlier_stage); `+?` where neither finds one): successes, then the
 count of each failure reason any run reported.
 """
 from __future__ import annotations
@@ -31,9 +31,10 @@ def task_version(cfg, directory: str) -> str:
     return "?"
 
 
-def training_iterations(cfg) -> str:
-    """Iterations behind the run's weights: its own plus those of each checkpoint train.init_from started from."""
-    earlier, complete = warm_start_iterations(cfg)
+def training_iterations(cfg, known=()) -> str:
+    """Iterations behind the run's weights: its own plus those of each checkpoint train.init_from started from
+    (known: the other runs' configs, whose training may be one of those checkpoints)."""
+    earlier, complete = warm_start_iterations(cfg, known)
     return f"{cfg.train.iterations + earlier}" + ("" if complete else "+?")
 
 
@@ -47,14 +48,14 @@ def episode_files(cache: Path, results: Path | None = None) -> list[Path]:
 
 
 def failure_table(cache: Path, results: Path | None = None) -> str:
-    runs = []
-    for path in episode_files(cache, results):
-        cfg = load_config(path.parent)
+    runs, files = [], episode_files(cache, results)
+    configs = [load_config(path.parent) for path in files]
+    for path, cfg in zip(files, configs):
         episodes = read_episodes_csv(path)
         tokens = str(cfg.reconstruction.num_vertices) if "mesh" in cfg.model.inputs else "-"
         options = ", ".join(key.split(".")[1] for key in later_fields_set(cfg)) or "-"
         runs.append((cfg.task.name, cfg.variant, cfg.seed, task_version(cfg, path.parent.name), cfg.task.num_demos,
-                     tokens, options, training_iterations(cfg), len(episodes), sum(e.success for e in episodes),
+                     tokens, options, training_iterations(cfg, configs), len(episodes), sum(e.success for e in episodes),
                      failure_counts(episodes)))
     columns = sorted({reason for *_, reasons in runs for reason in reasons})
     lines = ["| task | variant | seed | task v | demos | map tokens | options | iterations | episodes | success | "

@@ -15,7 +15,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Iterable
+from typing import Mapping
 
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, load_config, stage_hash, to_json
@@ -71,12 +71,12 @@ def training_stages(cfg: ExperimentConfig, warm_start: int, cache: Path) -> list
     return [cfg]
 
 
-def earlier_stage(cfg: ExperimentConfig, known: Iterable[ExperimentConfig] = ()) -> ExperimentConfig | None:
+def earlier_stage(cfg: ExperimentConfig, known: Mapping[str, ExperimentConfig] | None = None) -> ExperimentConfig | None:
     """The config whose checkpoint cfg.train.init_from names (a train dir, or a .pt in one): its config.json when the
-    directory is there, else the one of `known` (e.g. the configs of the runs archived in results/) or of the
-    protocol's own stages of cfg (training_stages from the preset's first stage) whose train hash names the
-    directory, so a run copied to results/ keeps its history on a machine without the cache; None for a run from
-    scratch, or when none does."""
+    directory is there, else `known`'s config of that directory name (train dir name -> config, e.g. of the runs
+    archived in results/) or the one of the protocol's own stages of cfg (training_stages from the preset's first
+    stage) whose train hash names the directory, so a run copied to results/ keeps its history on a machine without
+    the cache; None for a run from scratch, or when none does."""
     from mindmap.pipeline import stage_dir
     source = cfg.train.init_from
     if not source:
@@ -84,17 +84,19 @@ def earlier_stage(cfg: ExperimentConfig, known: Iterable[ExperimentConfig] = ())
     directory = Path(source).parent if source.endswith(".pt") else Path(source)
     if (directory / "config.json").is_file():
         return load_config(directory)
-    candidates, cache = list(known), directory.parent.parent  # <cache>/train/<dir>
+    if known and directory.name in known:
+        return known[directory.name]
     try:
-        first = build_config(cfg.task.name, cfg.variant, cfg.seed, cfg.preset)
-        first = replace(cfg, train=replace(cfg.train, iterations=first.train.iterations, init_from=""))
-        candidates += training_stages(first, WARM_START_ITERATIONS.get(cfg.preset, 0), cache)
+        preset_iterations = build_config(cfg.task.name, cfg.variant, cfg.seed, cfg.preset).train.iterations
     except ConfigError:  # a variant registered by an --import this process did not load
-        pass
-    return next((c for c in candidates if stage_dir(c, cache, "train").name == directory.name), None)
+        return None
+    first = replace(cfg, train=replace(cfg.train, iterations=preset_iterations, init_from=""))
+    cache = directory.parent.parent  # <cache>/train/<dir>
+    stages = training_stages(first, WARM_START_ITERATIONS.get(cfg.preset, 0), cache)
+    return next((c for c in stages if stage_dir(c, cache, "train").name == directory.name), None)
 
 
-def warm_start_iterations(cfg: ExperimentConfig, known: Iterable[ExperimentConfig] = ()) -> tuple[int, bool]:
+def warm_start_iterations(cfg: ExperimentConfig, known: Mapping[str, ExperimentConfig] | None = None) -> tuple[int, bool]:
     """Iterations of the earlier stages whose weights `cfg` starts from (earlier_stage, followed back stage by
     stage), and whether the whole chain was found: (0, True) for a run from scratch."""
     total = 0

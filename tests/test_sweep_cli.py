@@ -150,7 +150,8 @@ def test_training_history_is_found_from_the_protocols_hashes_when_the_cache_is_g
     assert warm_start_iterations(longer) == (3000 + 9000, True)  # two stages back, neither directory there
     further = replace(longer, train=replace(longer.train, iterations=5, init_from=str(stage_dir(longer, cache, "train"))))
     assert warm_start_iterations(further) == (0, False)  # a stage the protocol does not make...
-    assert warm_start_iterations(further, known=[first, longer]) == (12000 + 12000, True)  # ...but an archived run's
+    archived = {stage_dir(c, cache, "train").name: c for c in (first, longer)}  # train dir name -> config
+    assert warm_start_iterations(further, known=archived) == (12000 + 12000, True)  # ...but an archived run's
     renamed = replace(longer, train=replace(longer.train, init_from=str(cache / "train" / "cube_stacking-mindmap-s1-x")))
     assert warm_start_iterations(renamed) == (0, False)  # no protocol stage hashes to that name
     other = replace(first, train=replace(first.train, iterations=1234))  # a first stage the preset does not make

@@ -20,6 +20,7 @@ from pathlib import Path
 from mindmap.atomic import atomic_write_text
 from mindmap.config import TASK_VERSIONS, later_fields_set, load_config, stage_hash
 from mindmap.evaluate import failure_counts, read_episodes_csv
+from mindmap.pipeline import stage_dir
 from mindmap.sweep import warm_start_iterations
 
 
@@ -31,9 +32,9 @@ def task_version(cfg, directory: str) -> str:
     return "?"
 
 
-def training_iterations(cfg, known=()) -> str:
+def training_iterations(cfg, known=None) -> str:
     """Iterations behind the run's weights: its own plus those of each checkpoint train.init_from started from
-    (known: the other runs' configs, whose training may be one of those checkpoints)."""
+    (known: train dir name -> config of the other runs, whose training may be one of those checkpoints)."""
     earlier, complete = warm_start_iterations(cfg, known)
     return f"{cfg.train.iterations + earlier}" + ("" if complete else "+?")
 
@@ -50,12 +51,13 @@ def episode_files(cache: Path, results: Path | None = None) -> list[Path]:
 def failure_table(cache: Path, results: Path | None = None) -> str:
     runs, files = [], episode_files(cache, results)
     configs = [load_config(path.parent) for path in files]
+    trained = {stage_dir(c, cache, "train").name: c for c in configs}  # hashed once, not per lookup
     for path, cfg in zip(files, configs):
         episodes = read_episodes_csv(path)
         tokens = str(cfg.reconstruction.num_vertices) if "mesh" in cfg.model.inputs else "-"
         options = ", ".join(key.split(".")[1] for key in later_fields_set(cfg)) or "-"
         runs.append((cfg.task.name, cfg.variant, cfg.seed, task_version(cfg, path.parent.name), cfg.task.num_demos,
-                     tokens, options, training_iterations(cfg, configs), len(episodes), sum(e.success for e in episodes),
+                     tokens, options, training_iterations(cfg, trained), len(episodes), sum(e.success for e in episodes),
                      failure_counts(episodes)))
     columns = sorted({reason for *_, reasons in runs for reason in reasons})
     lines = ["| task | variant | seed | task v | demos | map tokens | options | iterations | episodes | success | "

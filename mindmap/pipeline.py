@@ -131,13 +131,14 @@ def copy_run_files(src: Path, target: Path) -> Path:
     return target
 
 
-def run_job(job: tuple[str, str, str]) -> dict:
-    """Launcher entry point (picklable): (config JSON, cache root, first-stage config JSON or "") -> runs.csv row.
-    A first stage (sweep --warm-start) is trained first: the run's train.init_from is its checkpoint."""
-    cfg_json, root, first_json = job
+def run_job(job: tuple[str, str, tuple[str, ...]]) -> dict:
+    """Launcher entry point (picklable): (config JSON, cache root, earlier stages' config JSON) -> runs.csv row.
+    The earlier stages (sweep --warm-start) are trained first, in order: each one's checkpoint is the next one's
+    train.init_from, the last one's the run's."""
+    cfg_json, root, earlier_json = job
     loaded_commit()  # the code this job runs is the tree as it starts
-    if first_json:
-        train_stage(from_json(first_json), Path(root))
+    for stage_json in earlier_json:
+        train_stage(from_json(stage_json), Path(root))
     return run_experiment(from_json(cfg_json), Path(root))
 
 

@@ -2,6 +2,7 @@
 
     python -m mindmap.sweep ablations --preset smoke --dry-run
     python -m mindmap.sweep paper --preset cpu --seeds 0 1 2   # the published protocol: 3000 + 9000 warm-started
+                                                               # (cube_stacking: + 12000 + 24000)
 
 A sweep definition is a JSON file in experiments/ (or any path): {"variants", "tasks", "seeds"}.
 Finished runs are rows in <out>/runs.csv (their per-episode rows in <out>/episodes/); a resumed sweep skips them,
@@ -19,7 +20,7 @@ from typing import Mapping
 
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, load_config, stage_hash, to_json
-from mindmap.variants import WARM_START_ITERATIONS, build_config
+from mindmap.variants import build_config, warm_start_schedule
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
 
@@ -56,19 +57,20 @@ def plan_runs(args: argparse.Namespace) -> tuple[dict, list[ExperimentConfig]]:
 
 
 def warm_started(cfg: ExperimentConfig, iterations: int, cache: Path) -> ExperimentConfig:
-    """The second stage of the published cpu protocol: `iterations` more, starting from `cfg`'s checkpoint
+    """The next stage of the published cpu protocol: `iterations` more, starting from `cfg`'s checkpoint
     (train.init_from: its weights only; fresh AdamW and LR schedule). The same config, so the same hash, as
     `--set train.iterations=N --set train.init_from=<cache>/train/<dir>`, which the rows before session 8 ran with."""
     from mindmap.pipeline import stage_dir
     return replace(cfg, train=replace(cfg.train, iterations=iterations, init_from=str(stage_dir(cfg, cache, "train"))))
 
 
-def training_stages(cfg: ExperimentConfig, warm_start: int, cache: Path) -> list[ExperimentConfig]:
-    """The configs a run trains, in order: [cfg], or with warm_start iterations [cfg, its warm-started second stage]
-    (a run that already starts from a checkpoint is a second stage itself)."""
-    if warm_start and not cfg.train.init_from:
-        return [cfg, warm_started(cfg, warm_start, cache)]
-    return [cfg]
+def training_stages(cfg: ExperimentConfig, warm_start: tuple[int, ...], cache: Path) -> list[ExperimentConfig]:
+    """The configs a run trains, in order: [cfg], then one stage per warm_start entry, each warm-started from the
+    one before (a run that already starts from a checkpoint is a later stage itself: [cfg])."""
+    stages = [cfg]
+    for iterations in () if cfg.train.init_from else warm_start:
+        stages.append(warm_started(stages[-1], iterations, cache))
+    return stages
 
 
 def earlier_stage(cfg: ExperimentConfig, known: Mapping[str, ExperimentConfig] | None = None) -> ExperimentConfig | None:
@@ -92,7 +94,7 @@ def earlier_stage(cfg: ExperimentConfig, known: Mapping[str, ExperimentConfig] |
         return None
     first = replace(cfg, train=replace(cfg.train, iterations=preset_iterations, init_from=""))
     cache = directory.parent.parent  # <cache>/train/<dir>
-    stages = training_stages(first, WARM_START_ITERATIONS.get(cfg.preset, 0), cache)
+    stages = training_stages(first, warm_start_schedule(cfg.preset, cfg.task.name), cache)
     return next((c for c in stages if stage_dir(c, cache, "train").name == directory.name), None)
 
 
@@ -128,10 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--launcher-opt", dest="launcher_options", action="append", default=[], metavar="KEY=VALUE",
                         help="slurm launcher option, repeatable: partition, timeout_min, cpus_per_task, "
                              "gpus_per_node, mem_gb, folder, cluster=local")
-    parser.add_argument("--warm-start", type=int, metavar="ITERATIONS",
-                        help="train each run in two stages, as the published cpu tables: the preset's iterations, "
-                             "then ITERATIONS more warm-started from that checkpoint (the row is the second stage); "
-                             "default 9000 for --preset cpu (variants.WARM_START_ITERATIONS), 0 = one stage")
+    parser.add_argument("--warm-start", type=int, nargs="+", metavar="ITERATIONS",
+                        help="train each run in stages, as the published cpu tables: the preset's iterations, then "
+                             "each ITERATIONS more warm-started from the stage before (the row is the last stage); "
+                             "default per preset and task (variants.warm_start_schedule: 9000 for --preset cpu, "
+                             "9000 12000 24000 for its cube_stacking), 0 = one stage")
     parser.add_argument("--dry-run", action="store_true", help="print one line per run and exit without work")
     return parser
 
@@ -141,22 +144,23 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     load_imports(args)
     sweep, configs = plan_runs(args)
-    warm_start = WARM_START_ITERATIONS.get(args.preset, 0) if args.warm_start is None else args.warm_start
-    if warm_start < 0:
-        raise ConfigError(f"--warm-start {warm_start}: expected a number of iterations, or 0 for one stage")
-    first_stage, planned = {}, []  # first_stage: a run's config JSON -> its first training stage's config JSON
+    if args.warm_start and (any(n < 0 for n in args.warm_start) or (0 in args.warm_start and len(args.warm_start) > 1)):
+        raise ConfigError(f"--warm-start {' '.join(map(str, args.warm_start))}: expected iterations per stage "
+                          "(positive numbers), or 0 alone for one stage")
+    earlier, planned = {}, []  # earlier: a run's config JSON -> its earlier training stages' config JSON, in order
     for cfg in configs:
-        stages = training_stages(cfg, warm_start, args.cache)
-        if len(stages) == 2:
-            first_stage[to_json(stages[1])] = to_json(cfg)
-        planned.append(stages[-1])
+        schedule = warm_start_schedule(args.preset, cfg.task.name) if args.warm_start is None else \
+            tuple(n for n in args.warm_start if n)
+        *before, last = training_stages(cfg, schedule, args.cache)
+        earlier[to_json(last)] = tuple(to_json(c) for c in before)
+        planned.append(last)
     configs = planned
     if args.dry_run:
         for cfg in configs:
             print(f"{cfg.task.name:15s} {cfg.variant:18s} seed={cfg.seed}  hash={stage_hash(cfg, 'eval')}")
         print(f"{len(configs)} runs ({sweep['name']}, preset {args.preset})")
         return 0
-    return execute(sweep, configs, args, first_stage)
+    return execute(sweep, configs, args, earlier)
 
 
 def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Path) -> None:
@@ -207,7 +211,7 @@ def reuse_published(todo: list[ExperimentConfig], out: Path, cache: Path) -> lis
 
 
 def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespace,
-            first_stage: dict[str, str]) -> int:
+            earlier: dict[str, tuple[str, ...]]) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
     from mindmap.launchers import make_launcher
     pipeline.loaded_commit()  # rows this process writes (failed runs included) carry the tree as it starts
@@ -225,7 +229,7 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
     todo = reuse_published([c for c in configs if (c.task.name, c.variant, c.seed) not in done], out, args.cache)
     print(f"{sweep_name}: {len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do")
     by_json = {to_json(c): c for c in todo}
-    jobs = [(cfg_json, str(args.cache), first_stage.get(cfg_json, "")) for cfg_json in by_json]
+    jobs = [(cfg_json, str(args.cache), earlier[cfg_json]) for cfg_json in by_json]
     failures, start = [], time.time()
     for index, ((cfg_json, *_), outcome) in enumerate(launcher.run(pipeline.run_job, jobs), 1):
         cfg = by_json[cfg_json]

@@ -85,10 +85,20 @@ def cpu(cfg):  # real results on a 2-core machine within hours
     return _set(cfg, "eval", episodes=50, integrate_every=2)  # integrate as often as demos record
 
 
-# Sweeps with these presets train in two stages by default (mindmap.sweep --warm-start): the preset's iterations,
-# then this many more warm-started from them. The cpu tables were made so: 3000 iterations stopped while the loss
-# still fell steeply, and the second stage restarts the learning-rate decay (results/ANALYSIS.md).
-WARM_START_ITERATIONS = {"cpu": 9000}
+# Sweeps with these presets train in stages by default (mindmap.sweep --warm-start): the preset's iterations, then
+# each of these many more, warm-started from the stage before (its weights; a fresh AdamW and LR decay). The cpu
+# tables were made so: 3000 iterations stopped while the loss still fell steeply, and the second stage restarts the
+# learning-rate decay (results/ANALYSIS.md).
+WARM_START_ITERATIONS = {"cpu": (9000,)}
+# Per task, where a task needs more. cube_stacking, two pick-and-places in one episode (the expert uses 426 of
+# its 500 steps), 48,000 in all: at 12,000 and 24,000 no variant stacked a cube (0 of 150, 0 of 50), at 48,000
+# mindmap 7/50 and diffuser_actor 0/50 (results/cube_48k, ANALYSIS.md session 20); every variant trains alike.
+TASK_WARM_START_ITERATIONS = {("cpu", "cube_stacking"): (9000, 12000, 24000)}
+
+
+def warm_start_schedule(preset: str, task: str) -> tuple[int, ...]:
+    """The iterations of each stage a sweep trains after the preset's own, in order; () for one stage."""
+    return TASK_WARM_START_ITERATIONS.get((preset, task), WARM_START_ITERATIONS.get(preset, ()))
 
 
 @preset("smoke")

@@ -77,21 +77,23 @@ def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
 
 
 @pytest.mark.slow
-def test_warm_start_sweep_is_the_two_stage_protocol(tmp_path, cache):
-    """--warm-start N trains the preset's iterations, then N more from that checkpoint: the row's config is the
-    one made by hand with --set train.iterations=N --set train.init_from=<first checkpoint>."""
+def test_warm_start_sweep_trains_its_stages_in_order(tmp_path, cache):
+    """--warm-start N M trains the preset's iterations, then N more from that checkpoint, then M more from that one:
+    the row's config is the one made by hand with --set train.iterations=M --set train.init_from=<second stage>."""
     from mindmap.config import stage_hash
-    result = sweep(tmp_path, "--variants", "diffuser_actor", "--seeds", "0", "--warm-start", "3")
+    result = sweep(tmp_path, "--variants", "diffuser_actor", "--seeds", "0", "--warm-start", "3", "2")
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     overrides = [TINY[i + 1] for i in range(2, len(TINY), 2)]
-    first = build_config("cube_stacking", "diffuser_actor", preset="smoke", overrides=overrides)
-    first_dir = pipeline.stage_dir(first, cache, "train")
-    second = build_config("cube_stacking", "diffuser_actor", preset="smoke",
-                          overrides=overrides + ["train.iterations=3", f"train.init_from={first_dir}"])
-    assert (first_dir / "DONE.json").is_file() and first.train.iterations == 4
-    assert (pipeline.stage_dir(second, cache, "train") / "DONE.json").is_file()
-    assert [r["config_hash"] for r in rows(tmp_path)] == [stage_hash(second, "eval")]
-    assert sweep(tmp_path, "--warm-start", "-1", "--dry-run").returncode == 2
+    stages = [build_config("cube_stacking", "diffuser_actor", preset="smoke", overrides=overrides)]
+    for iterations in (3, 2):
+        before = pipeline.stage_dir(stages[-1], cache, "train")
+        stages.append(build_config("cube_stacking", "diffuser_actor", preset="smoke", overrides=overrides + [
+            f"train.iterations={iterations}", f"train.init_from={before}"]))
+    assert stages[0].train.iterations == 4
+    assert all((pipeline.stage_dir(c, cache, "train") / "DONE.json").is_file() for c in stages)
+    assert [r["config_hash"] for r in rows(tmp_path)] == [stage_hash(stages[-1], "eval")]
+    for bad in (["-1"], ["0", "5"]):
+        assert sweep(tmp_path, "--warm-start", *bad, "--dry-run").returncode == 2
 
 
 @pytest.mark.slow

@@ -43,6 +43,25 @@ def test_cpu_sweep_is_the_two_stage_protocol_by_default(capsys):
     assert capsys.readouterr().out.splitlines()[0].endswith(f"hash={one_stage}")
 
 
+def test_cpu_cube_stacking_trains_48000_iterations_as_the_published_runs():
+    """cube_stacking's cpu schedule is 3000 + 9000 + 12000 + 24000, each stage warm-started from the one before:
+    the directories of the published seed-1 runs (results/cube_48k, made stage by stage with --set), so a sweep
+    evaluates those checkpoints instead of training new ones; the other tasks keep 3000 + 9000."""
+    from mindmap.pipeline import stage_dir
+    from mindmap.sweep import training_stages, warm_start_iterations
+    from mindmap.variants import build_config, warm_start_schedule
+    assert warm_start_schedule("cpu", "mug_in_drawer") == (9000,) and warm_start_schedule("smoke", "cube_stacking") == ()
+    published = {"mindmap": ["d24a39de17b6", "b9069c5eda6f", "f613465a2301", "effae16ee375"],
+                 "diffuser_actor": ["e3c316674c21", "09690ae74ee1", "9b1a71c2afc0", "11ec7f2bdaac"]}
+    for variant, hashes in published.items():
+        cfg = build_config("cube_stacking", variant, seed=1)
+        stages = training_stages(cfg, warm_start_schedule("cpu", "cube_stacking"), Path("runs"))
+        assert [c.train.iterations for c in stages] == [3000, 9000, 12000, 24000]
+        assert [stage_dir(c, Path("runs"), "train").name for c in stages] == [
+            f"cube_stacking-{variant}-s1-{h}" for h in hashes]
+        assert warm_start_iterations(stages[-1]) == (24000, True)  # its history, also without the cache
+
+
 def test_dry_run_hashes_differ_per_run(capsys):
     main(["ablations", "--dry-run"])
     hashes = [line.split("hash=")[1] for line in capsys.readouterr().out.splitlines() if "hash=" in line]
@@ -142,7 +161,7 @@ def test_training_history_is_found_from_the_protocols_hashes_when_the_cache_is_g
     from mindmap.sweep import training_stages, warm_start_iterations
     from mindmap.variants import build_config
     cache = tmp_path / "runs"  # never written: only the names in init_from survive, as in a results/ copy
-    first, second = training_stages(build_config("cube_stacking", "mindmap", seed=1), 9000, cache)
+    first, second = training_stages(build_config("mug_in_drawer", "mindmap", seed=1), (9000,), cache)
     longer = replace(second, train=replace(second.train, iterations=12000,
                                            init_from=str(stage_dir(second, cache, "train"))))
     assert warm_start_iterations(first) == (0, True)
@@ -152,7 +171,7 @@ def test_training_history_is_found_from_the_protocols_hashes_when_the_cache_is_g
     assert warm_start_iterations(further) == (0, False)  # a stage the protocol does not make...
     archived = {stage_dir(c, cache, "train").name: c for c in (first, longer)}  # train dir name -> config
     assert warm_start_iterations(further, known=archived) == (12000 + 12000, True)  # ...but an archived run's
-    renamed = replace(longer, train=replace(longer.train, init_from=str(cache / "train" / "cube_stacking-mindmap-s1-x")))
+    renamed = replace(longer, train=replace(longer.train, init_from=str(cache / "train" / "mug_in_drawer-mindmap-s1-x")))
     assert warm_start_iterations(renamed) == (0, False)  # no protocol stage hashes to that name
     other = replace(first, train=replace(first.train, iterations=1234))  # a first stage the preset does not make
     assert warm_start_iterations(replace(second, train=replace(second.train, init_from=str(

@@ -1,7 +1,7 @@
 """Train one run of the cpu protocol without evaluating it: demos -> dataset -> training, into the config-hash cache,
 so the directories are the ones `python -m mindmap.sweep` makes (and a later sweep evaluates them without training
-again). As the sweep: two stages (the preset's iterations, then variants.WARM_START_ITERATIONS more warm-started)
-unless a --set train.init_from makes this run a second stage itself. Rebuilds a published checkpoint on a machine
+again). As the sweep: in stages (the preset's iterations, then each of variants.warm_start_schedule's more,
+warm-started) unless a --set train.init_from makes this run a later stage itself. Rebuilds a published checkpoint on a machine
 whose runs/ is gone, for the replay tools (tools/grasp_check.py, results/cube_swap/swap_test.py).
 
     .venv/bin/python tools/train_only.py --task cube_stacking --variant mindmap --seed 1
@@ -14,7 +14,7 @@ from pathlib import Path
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.pipeline import train_stage
 from mindmap.sweep import training_stages
-from mindmap.variants import WARM_START_ITERATIONS, build_config
+from mindmap.variants import build_config, warm_start_schedule
 
 
 @entry_point
@@ -29,7 +29,7 @@ def main(argv=None) -> int:
     load_imports(args)
     cfg = build_config(task=args.task, variant=args.variant, seed=args.seed, preset=args.preset,
                        overrides=args.overrides)
-    for stage in training_stages(cfg, WARM_START_ITERATIONS.get(args.preset, 0), args.cache):
+    for stage in training_stages(cfg, warm_start_schedule(cfg.preset, cfg.task.name), args.cache):
         out = train_stage(stage, args.cache)
     print(out, flush=True)
     return 0

@@ -144,13 +144,13 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     load_imports(args)
     sweep, configs = plan_runs(args)
-    if args.warm_start and (any(n < 0 for n in args.warm_start) or (0 in args.warm_start and len(args.warm_start) > 1)):
+    if args.warm_start not in (None, [0]) and min(args.warm_start) <= 0:
         raise ConfigError(f"--warm-start {' '.join(map(str, args.warm_start))}: expected iterations per stage "
                           "(positive numbers), or 0 alone for one stage")
     earlier, planned = {}, []  # earlier: a run's config JSON -> its earlier training stages' config JSON, in order
     for cfg in configs:
         schedule = warm_start_schedule(args.preset, cfg.task.name) if args.warm_start is None else \
-            tuple(n for n in args.warm_start if n)
+            tuple(n for n in args.warm_start if n)  # [0]: one stage
         *before, last = training_stages(cfg, schedule, args.cache)
         earlier[to_json(last)] = tuple(to_json(c) for c in before)
         planned.append(last)

@@ -1,8 +1,8 @@
 """Sweep CLI: every (task, variant, seed) of a sweep definition through demos -> dataset -> train -> eval.
 
     python -m mindmap.sweep ablations --preset smoke --dry-run
-    python -m mindmap.sweep paper --preset cpu --seeds 0 1 2   # the published protocol: 3000 + 9000 warm-started
-                                                               # (cube_stacking: + 12000 + 24000)
+    python -m mindmap.sweep paper --preset cpu --seeds 0 1 2   # the published protocol, trained in stages
+                                                               # (variants.warm_start_schedule)
 
 A sweep definition is a JSON file in experiments/ (or any path): {"variants", "tasks", "seeds"}.
 Finished runs are rows in <out>/runs.csv (their per-episode rows in <out>/episodes/); a resumed sweep skips them,
@@ -20,7 +20,7 @@ from typing import Mapping
 
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, load_config, stage_hash, to_json
-from mindmap.variants import build_config, warm_start_schedule
+from mindmap.variants import TASK_WARM_START_ITERATIONS, WARM_START_ITERATIONS, build_config, warm_start_schedule
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
 
@@ -114,6 +114,13 @@ def _unique(items: list[str]) -> list[str]:
     return list(dict.fromkeys(items))
 
 
+def _schedules_help() -> str:
+    """The default stage schedules, written from variants' tables so the help cannot go stale."""
+    presets = [f"--preset {p}: {' '.join(map(str, its))}" for p, its in WARM_START_ITERATIONS.items()]
+    tasks = [f"{p} {t}: {' '.join(map(str, its))}" for (p, t), its in TASK_WARM_START_ITERATIONS.items()]
+    return "; ".join(presets + tasks)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m mindmap.sweep", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -133,8 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--warm-start", type=int, nargs="+", metavar="ITERATIONS",
                         help="train each run in stages, as the published cpu tables: the preset's iterations, then "
                              "each ITERATIONS more warm-started from the stage before (the row is the last stage); "
-                             "default per preset and task (variants.warm_start_schedule: 9000 for --preset cpu, "
-                             "9000 12000 24000 for its cube_stacking), 0 = one stage")
+                             f"default per preset and task ({_schedules_help()}), 0 = one stage")
     parser.add_argument("--dry-run", action="store_true", help="print one line per run and exit without work")
     return parser
 

@@ -57,6 +57,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", type=Path, required=True)
     parser.add_argument("--tries", type=int, default=10)
+    parser.add_argument("--columns", type=int, default=14, help="decisions drawn per row, the first ones (default 14)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                         help="eval or sampler override, e.g. --set eval.max_steps=300")
@@ -77,7 +78,8 @@ def main(argv=None) -> int:
     finally:
         env.close()
     rows = [found[k] for k in (True, False) if k in found]
-    draw(rows, args.out, f"{cfg.task.name} {cfg.variant}: ego view at each decision, circle = chosen keypose")
+    draw(rows, args.out, f"{cfg.task.name} {cfg.variant}: ego view at each decision, circle = chosen keypose",
+         max_cols=args.columns)
     print(f"wrote {args.out} ({', '.join(label for label, _ in rows)})")
     return 0
 

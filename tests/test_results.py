@@ -583,3 +583,36 @@ def test_swap_test_sees_the_expert_follow_the_colour():
         env.close()
     assert normal[1] == swapped[1] == "green" and normal[0] == 1 and swapped[0] == 0, (normal, swapped)
     assert max(normal[2], swapped[2]) < 1.0 and tool.classify(normal, swapped) == "colour"
+
+
+# ---------------------------------------------------------------- tools/rollout_strip.py
+
+def _rollout_strip():
+    sys.path.insert(0, str(ROOT / "tools"))  # it imports its sibling visualize_attention
+    spec = importlib.util.spec_from_file_location("rollout_strip", ROOT / "tools" / "rollout_strip.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool
+
+
+def test_rollout_strip_projects_world_points_with_opencv_axes(tmp_path):
+    import types
+
+    import matplotlib.image
+    import numpy as np
+    tool = _rollout_strip()
+    cam_to_world = np.eye(4)
+    cam_to_world[:3, 3] = [0.0, 0.0, -1.0]  # camera 1 m behind the world origin, looking along +z
+    frame = types.SimpleNamespace(cam_to_world=cam_to_world, intrinsics=np.array([[100.0, 0, 32], [0, 100.0, 32],
+                                                                                  [0, 0, 1]]))
+    assert tool.project(frame, np.zeros(3)) == pytest.approx((31.5, 31.5))  # the principal point, pixel centres
+    assert tool.project(frame, np.array([0.1, 0.05, 0.0])) == pytest.approx((41.5, 36.5))  # x right, y down
+    assert tool.project(frame, np.array([0.0, 0.0, -2.0])) is None  # behind the camera
+
+    keypose = types.SimpleNamespace(pos=np.zeros((1, 3)), closedness=np.ones(1))
+    decisions = [dict(rgb=np.zeros((64, 64, 3), np.uint8), frame=frame, keypose=keypose, step=i) for i in range(10)]
+    widths = []
+    for columns in (3, 10):
+        tool.draw([("seed 0: success", decisions)], tmp_path / f"{columns}.png", "t", max_cols=columns)
+        widths.append(matplotlib.image.imread(tmp_path / f"{columns}.png").shape[1])
+    assert widths[1] > widths[0]  # --columns draws more of the episode

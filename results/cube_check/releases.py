@@ -8,20 +8,14 @@ other cube now; the nearest is the release's "at".
 
 Seeds are the evaluation's first N (eval.seed_offset + i), with the evaluation's numerics, as stack_progress.py.
 """
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-from visualize_attention import load_actor  # noqa: E402
+from mindmap.evaluate import run_episode
+from replay import open_replay
 
-from mindmap.evaluate import run_episode  # noqa: E402
-
-checkpoint, episodes = Path(sys.argv[1]), int(sys.argv[2])
-cfg, env, actor = load_actor(checkpoint, probe=False)
+cfg, env, actor, seeds = open_replay()
 COLOURS = ("red", "green", "blue")
-print(f"checkpoint `{checkpoint.name}`, seeds {cfg.eval.seed_offset}-{cfg.eval.seed_offset + episodes - 1}\n")
 print("| seed | reason | step | cube | at | cm to: red now | green now | blue now | red spawn | green spawn "
       "| blue spawn | release height above table (cm) |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
 state = {}  # colour held at the last step (or None), releases of this episode
@@ -49,8 +43,7 @@ def track(step):
 
 actor.on_step = track
 try:
-    for i in range(episodes):
-        seed = cfg.eval.seed_offset + i
+    for seed in seeds:
         state.update(held=None, releases=[])
         result = run_episode(env, actor, seed, cfg)
         reason = "success" if result.success else result.failure_reason

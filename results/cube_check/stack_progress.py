@@ -8,19 +8,13 @@ relative to the cube it belongs on (horizontal distance, cm, world frame).
 Seeds are the evaluation's first N (eval.seed_offset + i), with the evaluation's numerics, so each replay is
 the logged episode (the table says the replayed reason).
 """
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-from visualize_attention import load_actor  # noqa: E402
+from mindmap.evaluate import run_episode
+from replay import open_replay
 
-from mindmap.evaluate import run_episode  # noqa: E402
-
-checkpoint, episodes = Path(sys.argv[1]), int(sys.argv[2])
-cfg, env, actor = load_actor(checkpoint, probe=False)
-print(f"checkpoint `{checkpoint.name}`, seeds {cfg.eval.seed_offset}-{cfg.eval.seed_offset + episodes - 1}\n")
+cfg, env, actor, seeds = open_replay()
 print("| seed | reason | decisions | green ever on red | blue ever on green | green to red (cm) | blue to green (cm) |\n"
       "|---|---|---|---|---|---|---|")
 ever = {}  # colour -> rested on the cube below it, ungrasped, at some step of this episode
@@ -41,8 +35,7 @@ def miss(upper, lower):
 
 actor.on_step = track
 try:
-    for i in range(episodes):
-        seed = cfg.eval.seed_offset + i
+    for seed in seeds:
         ever.update(green=False, blue=False)
         result = run_episode(env, actor, seed, cfg)
         reason = "success" if result.success else result.failure_reason

@@ -1,0 +1,16 @@
+"""Shared start of the cube_check replay probes: `SCRIPT runs/train/<dir> N` -> the policy as evaluation builds
+it, and the evaluation's first N seeds (eval.seed_offset + i), each replay being the logged episode."""
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+from visualize_attention import load_actor  # noqa: E402
+
+
+def open_replay():
+    """(cfg, env, actor, seeds) for the checkpoint and episode count on the command line; prints the table's title."""
+    checkpoint, episodes = Path(sys.argv[1]), int(sys.argv[2])
+    cfg, env, actor = load_actor(checkpoint, probe=False)
+    seeds = [cfg.eval.seed_offset + i for i in range(episodes)]
+    print(f"checkpoint `{checkpoint.name}`, seeds {seeds[0]}-{seeds[-1]}\n")
+    return cfg, env, actor, seeds

@@ -359,6 +359,24 @@ def test_sampler_check_measures_the_acting_hand_and_names_phases():
     assert tool.phase_of(batch, eef) == ["release", "look", "grasp"]
 
 
+def test_sampler_check_rotation_error_is_the_geodesic_angle_in_degrees():
+    import math
+
+    import torch
+    from mindmap.policy.geometry import matrix_to_rot6d
+    spec = importlib.util.spec_from_file_location("sampler_check", ROOT / "tools" / "sampler_check.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+
+    def about_z(deg):
+        c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+        return torch.tensor([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
+    down = torch.tensor([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]], dtype=torch.float64)  # a top-down hand
+    target = matrix_to_rot6d(torch.stack([down, about_z(30) @ down]))
+    sampled = matrix_to_rot6d(torch.stack([about_z(40) @ down, about_z(30) @ down]))
+    assert tool.rotation_error(sampled, target).tolist() == pytest.approx([40.0, 0.0], abs=1e-4)
+
+
 # ---------------------------------------------------------------- tools/diagnose_drops.py
 
 def _diagnose_drops():

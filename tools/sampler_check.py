@@ -6,7 +6,8 @@
 
 Prints, per sampler and split: median and 90th-percentile position error (cm, world metres x 100, of
 the acting end effector: the one closed in the target or the last history step, else the one that
-moves most), closedness accuracy and the sampling time. The same fixed samples and noise seed are
+moves most), its rotation error (deg, the geodesic angle between the sampled and the demonstrated
+rotation), closedness accuracy and the sampling time. The same fixed samples and noise seed are
 used for every sampler, so the rows differ only by the sampler. `--by-phase` adds a row per phase of
 the acting hand (reach: open -> open, grasp: open -> closed, carry: closed -> closed, release:
 closed -> open; look: the head turns by more than 0.1 rad), e.g. to see whether the release keypose over
@@ -24,6 +25,7 @@ import torch
 
 from mindmap.atomic import atomic_write_text
 from mindmap.data.dataset import KeyposeDataset
+from mindmap.policy.geometry import rot6d_to_matrix
 from mindmap.train import load_policy
 
 
@@ -49,22 +51,31 @@ def phase_of(batch: dict, eef: torch.Tensor) -> list[str]:
     return ["look" if t else by_closedness[bool(w), bool(n)] for w, n, t in zip(was, will, turns)]
 
 
-def measure(policy, batch: dict, sampler: str, steps: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, float]:
-    """Per sample: acting-hand position error (cm), closedness hit, head-yaw error (degrees, 0 without a
-    head); and the sampling time (s)."""
+def rotation_error(rot6d: torch.Tensor, target_rot6d: torch.Tensor) -> torch.Tensor:
+    """(...,) geodesic angle in degrees between two (..., 6) rotations (first two matrix columns)."""
+    relative = rot6d_to_matrix(rot6d).transpose(-1, -2) @ rot6d_to_matrix(target_rot6d)
+    cos = ((relative.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1.0, 1.0)
+    return torch.rad2deg(torch.acos(cos))
+
+
+def measure(policy, batch: dict, sampler: str, steps: int) -> tuple[torch.Tensor, ...]:
+    """Per sample: acting-hand position error (cm), its rotation error (deg), closedness hit, head-yaw error
+    (degrees, 0 without a head); and the sampling time (s)."""
     start = time.perf_counter()
     out = policy.sample(batch, generator=torch.Generator().manual_seed(0), sampler=sampler, steps=steps)
     seconds = time.perf_counter() - start
     rows, eef = torch.arange(len(batch["target_pos"])), acting_eef(batch)
     error = (out["pos"] - batch["target_pos"])[rows, eef].norm(dim=-1) * 100
+    rotation = rotation_error(out["rot6d"][rows, eef], batch["target_rot6d"][rows, eef])
     closed = ((out["closedness"] > 0.5).float() == batch["target_closedness"]).all(dim=1).float()
     yaw = (out["head_yaw"] - batch["target_head_yaw"]).abs().rad2deg() if "target_head_yaw" in batch \
         else torch.zeros(len(error))
-    return error, closed, yaw, seconds
+    return error, rotation, closed, yaw, seconds
 
 
-def summary(error: torch.Tensor, closed: torch.Tensor, yaw: torch.Tensor) -> str:
-    return (f"{len(error)} | {float(error.median()):.1f} | {float(error.quantile(0.9)):.1f} | {float(closed.mean()):.2f}"
+def summary(error: torch.Tensor, rotation: torch.Tensor, closed: torch.Tensor, yaw: torch.Tensor) -> str:
+    return (f"{len(error)} | {float(error.median()):.1f} | {float(error.quantile(0.9)):.1f} "
+            f"| {float(rotation.median()):.1f} | {float(rotation.quantile(0.9)):.1f} | {float(closed.mean()):.2f}"
             f" | {float(yaw.median()):.1f} | {float(yaw.quantile(0.9)):.1f}")
 
 
@@ -85,9 +96,10 @@ def main(argv=None) -> int:
         return 2
     torch.set_num_threads(1)
     policy, cfg = load_policy(args.checkpoint)
-    lines = [f"checkpoint `{args.checkpoint.name}`, {args.samples} samples per split, noise seed 0", "",
-             "| split | sampler | phase | samples | position error median (cm) | p90 (cm) | closedness accuracy "
-             "| head yaw error median (deg) | p90 (deg) | time (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [f"checkpoint `{args.checkpoint.name}`, {args.samples or 'all'} samples per split, noise seed 0", "",
+             "| split | sampler | phase | samples | position error median (cm) | p90 (cm) "
+             "| rotation error median (deg) | p90 (deg) | closedness accuracy "
+             "| head yaw error median (deg) | p90 (deg) | time (s) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for split in args.splits:
         data = KeyposeDataset(args.dataset, split, cfg.train.val_fraction)
         count = len(data) if args.samples <= 0 else min(len(data), args.samples)
@@ -96,13 +108,13 @@ def main(argv=None) -> int:
         batch = {k: torch.stack([item[k] for item in items]) for k in items[0]}
         phases = np.array(phase_of(batch, acting_eef(batch)))
         for name, steps in samplers:
-            error, closed, yaw, seconds = measure(policy, batch, name, steps)
+            error, rotation, closed, yaw, seconds = measure(policy, batch, name, steps)
             first = len(lines)
-            lines.append(f"| {split} | {name}-{steps} | all | {summary(error, closed, yaw)} | {seconds:.1f} |")
+            lines.append(f"| {split} | {name}-{steps} | all | {summary(error, rotation, closed, yaw)} | {seconds:.1f} |")
             for phase in PHASES if args.by_phase else ():
                 pick = torch.from_numpy(phases == phase)
                 if pick.any():
-                    rows = summary(error[pick], closed[pick], yaw[pick])
+                    rows = summary(error[pick], rotation[pick], closed[pick], yaw[pick])
                     lines.append(f"| {split} | {name}-{steps} | {phase} | {rows} | |")
             print("\n".join(lines[first:]), flush=True)
     if args.out:

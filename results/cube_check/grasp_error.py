@@ -3,7 +3,8 @@ spawn: the cube slipped out in the pick or the lift. This replays evaluation epi
 (the hand open, the chosen keypose closed), measures the keypose against the cube nearest it: the horizontal offset
 in the cube's frame (cm, along its two faces; the fingers close along one of them), the height of the keypose above
 the cube's centre (cm), and the yaw error (deg, folded into [-45, 45) by the cube's 90 deg symmetry: the heading
-of the hand's x axis against the cube's). The outcome follows that cube from the grasp decision: "never held" if it
+of the hand's x axis against the cube's), and how far the keypose turns the hand from its yaw at the decision
+(deg, folded alike: near 0 means the yaw error was already in the hand, set by an earlier decision). The outcome follows that cube from the grasp decision: "never held" if it
 is not in the hand by the next grasp decision or the episode's end, "carried" if it was let go (or the episode
 ended) more than 10 cm from where it was grasped, "lost" if it was let go nearer (it slipped in the pick or the
 lift), "still held" if the episode ended with it in the hand nearer, with the cube's highest point above the table while held (cm).
@@ -24,7 +25,7 @@ from replay import open_replay
 cfg, env, actor, seeds = open_replay()
 COLOURS = ("red", "green", "blue")
 print("| seed | step | cube | outcome | highest while held (cm) | offset along face a (cm) | along face b (cm) "
-      "| height above centre (cm) | yaw error (deg) |\n|---|---|---|---|---|---|---|---|---|")
+      "| height above centre (cm) | yaw error (deg) | turn at this decision (deg) |\n|---|---|---|---|---|---|---|---|---|---|")
 grasp = {}  # the grasp being followed: seed, step, colour, measures, start xy, held, highest
 choose, policy_on_step = actor.choose_next, actor.on_step
 
@@ -53,8 +54,20 @@ def follow(step):
         report()
 
 
+def heading(quat_wxyz) -> float:
+    """Yaw (rad) of a hand's x axis in the world's xy plane, from a w-x-y-z quaternion."""
+    rot = quat_to_matrix(torch.as_tensor(quat_wxyz, dtype=torch.float64)).numpy()
+    return float(np.arctan2(rot[1, 0], rot[0, 0]))
+
+
+def fold(angle: float) -> float:
+    """An angle (rad) folded by the cube's 90 deg symmetry into [-45, 45) deg."""
+    return float(np.degrees((angle + np.pi / 4) % (np.pi / 2) - np.pi / 4))
+
+
 def measured_choose():
-    was_open = env.robot_state().closedness.max() <= 0.5
+    hand = env.robot_state()
+    was_open = hand.closedness.max() <= 0.5
     keypose = choose()
     if was_open and keypose.closedness[0] > 0.5:
         report()  # a new grasp ends the one followed
@@ -64,11 +77,10 @@ def measured_choose():
         yaw = env.cube_yaw(colour)
         a = d[0] * np.cos(yaw) + d[1] * np.sin(yaw)
         b = -d[0] * np.sin(yaw) + d[1] * np.cos(yaw)
-        rot = quat_to_matrix(torch.as_tensor(keypose.quat[0], dtype=torch.float64)).numpy()
-        error = (np.arctan2(rot[1, 0], rot[0, 0]) - yaw + np.pi / 4) % (np.pi / 2) - np.pi / 4
+        turn = fold(heading(keypose.quat[0]) - heading(hand.quat[0]))
         grasp.update(seed=state["seed"], step=env.steps, colour=colour, xy=env.cube_pos(colour)[:2].copy(),
                      held=False, highest=0.0,
-                     measures=(100 * a, 100 * b, 100 * d[2], np.degrees(error)))
+                     measures=(100 * a, 100 * b, 100 * d[2], fold(heading(keypose.quat[0]) - yaw), turn))
     return keypose
 
 

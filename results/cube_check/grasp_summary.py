@@ -17,7 +17,7 @@ for path in sys.argv[1:]:
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if not cells[0].isdigit():
             continue
-        outcome, (a, b, dz, yaw) = cells[3], map(float, cells[5:9])
+        outcome, (a, b, dz, yaw) = cells[3], map(float, cells[5:9])  # a later column: the turn
         if outcome == "still held":
             continue
         if abs(dz) > 2 or abs(a) > 3 or abs(b) > 3:

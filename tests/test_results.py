@@ -634,3 +634,5 @@ def test_rollout_strip_projects_world_points_with_opencv_axes(tmp_path):
         tool.draw([("seed 0: success", decisions)], tmp_path / f"{columns}.png", "t", max_cols=columns)
         widths.append(matplotlib.image.imread(tmp_path / f"{columns}.png").shape[1])
     assert widths[1] > widths[0]  # --columns draws more of the episode
+    assert tool.main(["--checkpoint", str(tmp_path), "--out", str(tmp_path / "x.png"), "--columns", "0"]) == 2
+    assert not (tmp_path / "x.png").exists()

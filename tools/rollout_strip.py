@@ -62,6 +62,9 @@ def main(argv=None) -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                         help="eval or sampler override, e.g. --set eval.max_steps=300")
     args = parser.parse_args(argv)
+    if args.columns < 1:
+        print(f"--columns {args.columns}: expected at least 1 decision per row", file=sys.stderr)
+        return 2
     cfg, env, actor = load_actor(args.checkpoint, args.overrides, probe=False)
     found: dict[bool, tuple] = {}
     try:

@@ -197,3 +197,14 @@ def test_cold_numba_cache_depth_is_correct(tmp_path):
         assert r["finite"] and 0.01 < r["dmin"] and r["dmax"] < 2000, (name, r)
         assert 5 < r["rgb_mean"] < 250, (name, r)
     assert res["external"]["err"] is not None and res["external"]["err"] < 0.02, res
+
+
+def test_yaw_from_quat_is_the_x_axis_heading_upright_or_upside_down():
+    from scipy.spatial.transform import Rotation
+
+    from mindmap.sim.robosuite_env import quat_wxyz_from_mat, yaw_from_quat_wxyz
+    for yaw in (0.0, 0.5, -2.0):
+        upright = Rotation.from_euler("z", yaw).as_matrix()
+        top_down = upright @ Rotation.from_euler("x", np.pi).as_matrix()  # a hand pointing down, as at a grasp
+        for mat in (upright, top_down):
+            assert yaw_from_quat_wxyz(quat_wxyz_from_mat(mat)) == pytest.approx(yaw, abs=1e-9)

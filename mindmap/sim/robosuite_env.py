@@ -69,6 +69,12 @@ def quat_wxyz_from_mat(mat: np.ndarray) -> np.ndarray:
     return q if q[0] >= 0 else -q  # canonical hemisphere: stored quaternions compare easily
 
 
+def yaw_from_quat_wxyz(q) -> float:
+    """Heading (rad) of the rotated x axis in the world xy plane: the yaw of a body upright or upside down."""
+    w, x, y, z = q
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
 def mat_from_quat_wxyz(q: np.ndarray) -> np.ndarray:
     from scipy.spatial.transform import Rotation
     w, x, y, z = np.asarray(q, dtype=np.float64)

@@ -4,10 +4,11 @@ spawn: the cube slipped out in the pick or the lift. This replays evaluation epi
 in the cube's frame (cm, along its two faces; the fingers close along one of them), the height of the keypose above
 the cube's centre (cm), and the yaw error (deg, folded into [-45, 45) by the cube's 90 deg symmetry: the heading
 of the hand's x axis against the cube's), and how far the keypose turns the hand from its yaw at the decision
-(deg, folded alike: near 0 means the yaw error was already in the hand, set by an earlier decision). The outcome follows that cube from the grasp decision: "never held" if it
-is not in the hand by the next grasp decision or the episode's end, "carried" if it was let go (or the episode
-ended) more than 10 cm from where it was grasped, "lost" if it was let go nearer (it slipped in the pick or the
-lift), "still held" if the episode ended with it in the hand nearer, with the cube's highest point above the table while held (cm).
+(deg, folded alike: near 0 means the yaw error was already in the hand, set by an earlier decision). The outcome
+follows that cube from the grasp decision: "never held" if it is not in the hand by the next grasp decision or
+the episode's end, "carried" if it was let go (or the episode ended) more than 10 cm from where it was grasped,
+"lost" if it was let go nearer (it slipped in the pick or the lift), "still held" if the episode ended with it in
+the hand nearer; with the cube's highest point above the table while held (cm).
 
     .venv/bin/python results/cube_check/grasp_error.py runs/train/<cube_stacking dir> N > results/cube_check/<name>.md
 
@@ -15,15 +16,14 @@ Seeds are the evaluation's first N, with the evaluation's numerics, as releases.
 """
 
 import numpy as np
-import torch
 
 from mindmap.evaluate import run_episode
-from mindmap.policy.geometry import quat_to_matrix
+from mindmap.sim.arm.cube_stacking import ORDER as COLOURS
 from mindmap.sim.arm.panda import TABLE_TOP
+from mindmap.sim.robosuite_env import yaw_from_quat_wxyz
 from replay import open_replay
 
 cfg, env, actor, seeds = open_replay()
-COLOURS = ("red", "green", "blue")
 print("| seed | step | cube | outcome | highest while held (cm) | offset along face a (cm) | along face b (cm) "
       "| height above centre (cm) | yaw error (deg) | turn at this decision (deg) |\n|---|---|---|---|---|---|---|---|---|---|")
 grasp = {}  # the grasp being followed: seed, step, colour, measures, start xy, held, highest
@@ -54,12 +54,6 @@ def follow(step):
         report()
 
 
-def heading(quat_wxyz) -> float:
-    """Yaw (rad) of a hand's x axis in the world's xy plane, from a w-x-y-z quaternion."""
-    rot = quat_to_matrix(torch.as_tensor(quat_wxyz, dtype=torch.float64)).numpy()
-    return float(np.arctan2(rot[1, 0], rot[0, 0]))
-
-
 def fold(angle: float) -> float:
     """An angle (rad) folded by the cube's 90 deg symmetry into [-45, 45) deg."""
     return float(np.degrees((angle + np.pi / 4) % (np.pi / 2) - np.pi / 4))
@@ -77,10 +71,10 @@ def measured_choose():
         yaw = env.cube_yaw(colour)
         a = d[0] * np.cos(yaw) + d[1] * np.sin(yaw)
         b = -d[0] * np.sin(yaw) + d[1] * np.cos(yaw)
-        turn = fold(heading(keypose.quat[0]) - heading(hand.quat[0]))
+        turn = fold(yaw_from_quat_wxyz(keypose.quat[0]) - yaw_from_quat_wxyz(hand.quat[0]))
         grasp.update(seed=state["seed"], step=env.steps, colour=colour, xy=env.cube_pos(colour)[:2].copy(),
                      held=False, highest=0.0,
-                     measures=(100 * a, 100 * b, 100 * d[2], fold(heading(keypose.quat[0]) - yaw), turn))
+                     measures=(100 * a, 100 * b, 100 * d[2], fold(yaw_from_quat_wxyz(keypose.quat[0]) - yaw), turn))
     return keypose
 
 

@@ -12,10 +12,10 @@ Seeds are the evaluation's first N (eval.seed_offset + i), with the evaluation's
 import numpy as np
 
 from mindmap.evaluate import run_episode
+from mindmap.sim.arm.cube_stacking import ORDER as COLOURS
 from replay import open_replay
 
 cfg, env, actor, seeds = open_replay()
-COLOURS = ("red", "green", "blue")
 print("| seed | reason | step | cube | at | cm to: red now | green now | blue now | red spawn | green spawn "
       "| blue spawn | release height above table (cm) |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
 state = {}  # colour held at the last step (or None), releases of this episode

@@ -11,6 +11,7 @@ import numpy as np
 
 from mindmap.sim.arm.expert import PickPlaceExpert, PickPlaceStep
 from mindmap.sim.arm.panda import TABLE_TOP, PandaTaskEnv, enable_torsional_friction
+from mindmap.sim.robosuite_env import yaw_from_quat_wxyz
 
 HALF = 0.025                    # cube half size, metres
 PLACE_DROP = 0.012              # release height of a cube above the one below, metres
@@ -51,8 +52,7 @@ class CubeStackingEnv(PandaTaskEnv):
         return self.body_pos(self.cubes[colour].root_body)
 
     def cube_yaw(self, colour: str) -> float:
-        w, x, y, z = self.body_quat(self.cubes[colour].root_body)
-        return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+        return yaw_from_quat_wxyz(self.body_quat(self.cubes[colour].root_body))
 
     def cue_body_names(self) -> list[str]:
         return [self.cubes[c].root_body for c in self.placed]

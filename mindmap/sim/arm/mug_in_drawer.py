@@ -12,6 +12,7 @@ import numpy as np
 from mindmap.sim.arm.expert import PickPlaceExpert, PickPlaceStep
 from mindmap.sim.arm.objects import MUG_HALF_HEIGHT, mug, mug_body_offset, open_bin
 from mindmap.sim.arm.panda import TABLE_TOP, PandaTaskEnv, enable_torsional_friction
+from mindmap.sim.robosuite_env import yaw_from_quat_wxyz
 
 BIN_INNER = (0.09, 0.13)        # inner half extents (x, y), metres
 BIN_WALL = 0.08                 # wall height, metres
@@ -64,8 +65,7 @@ class MugInDrawerEnv(PandaTaskEnv):
     # ------------------------------------------------------------ privileged state
 
     def mug_yaw(self) -> float:
-        w, x, y, z = self.body_quat(self.mug.root_body)
-        return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+        return yaw_from_quat_wxyz(self.body_quat(self.mug.root_body))
 
     def mug_axis_pos(self) -> np.ndarray:
         """Centre of the mug's cylindrical body (world metres): the grasp reference point."""

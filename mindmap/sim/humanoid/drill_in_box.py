@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from mindmap.sim.humanoid.gr1 import GRASP_YAW, Gr1TaskEnv, HumanoidExpert, fixed_box, open_box
+from mindmap.sim.robosuite_env import yaw_from_quat_wxyz
 
 TABLE_TOP = 1.04                       # metres
 TABLE_CENTRE, TABLE_HALF = (0.44, 0.0), (0.14, 0.22)
@@ -136,8 +137,7 @@ class DrillInBoxExpert(HumanoidExpert):
         centre = env.box_centres[env.open_index]
         hand_yaw = float(np.arctan2(centre[1], centre[0]))
         # the drill turns with the hand: put its footprint centre (not the handle) over the box centre
-        w, x, y, z = env.body_quat(env.drill.root_body)
-        drill_yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) + hand_yaw - GRASP_YAW[env.side]
+        drill_yaw = yaw_from_quat_wxyz(env.body_quat(env.drill.root_body)) + hand_yaw - GRASP_YAW[env.side]
         target = centre - env._drill_cx * np.array([np.cos(drill_yaw), np.sin(drill_yaw), 0.0])
         target[2] = BOX_TOP
         yield from self.carry_to(env.side, target, carry_z=TABLE_TOP + GRASP_Z + 0.15,

@@ -1,6 +1,6 @@
 """Wall time of every finished stage in a sweep cache, as a markdown table (for the README's speed section).
 
-    python tools/stage_times.py --cache runs --out results/stage_times.md
+    python tools/stage_times.py --cache runs --out results/stage_times/session23.md
 
 Reads <cache>/demos/*/DONE.json, <cache>/dataset/*/meta.json, <cache>/train/*/DONE.json and
 <cache>/eval/*/DONE.json. Demos and datasets are shared by every variant that uses them, so they are

@@ -13,6 +13,9 @@ rotation angle between the two w-x-y-z quaternions, in degrees. Per episode:
   target_cm      |policy keypose - expert keypose| of that end effector, and its x, y, z components (world)
   reached_cm     |hand after executing that keypose - expert keypose|: what the hand actually closed at
   moved_cm       how far the expert's grasp point moved between the reset and that decision (a push)
+  hand_cm        |hand when the policy decided to close - expert keypose|: how far off the hand already was
+  step_cm        |policy keypose - that hand position|: how far the closing keypose moves the hand (near 0 while
+                 hand_cm is not: the policy closes where the hand stands instead of going to the object)
 A policy that closes no hand within --max-decisions is listed as never closing. Each row is joined with the
 logged episode's failure reason: the replay uses mindmap/reproducible.py's numerics, so up to the grasp it is
 the logged episode for any run evaluated that way (tools/diagnose_drops.py checks whole replays).
@@ -68,6 +71,8 @@ class GraspRecord:
     rot_deg: float = float("nan")
     reached_cm: float = float("nan")
     moved_cm: float = float("nan")
+    hand_cm: float = float("nan")
+    step_cm: float = float("nan")
 
 
 class GraspRecorder:
@@ -103,9 +108,11 @@ class GraspRecorder:
             e = int(closes[0])
             expert_e, ref = expert_grasp(self.env)
             d = keypose.pos[e] - ref.pos[e]
+            hand = self.env.robot_state().pos[e]
             self.record = GraspRecord(self.decisions, e, expert_e, _cm(d), *np.round(d * 100, 1),
                                       round(rotation_deg(keypose.quat[e], ref.quat[e]), 1),
-                                      moved_cm=_cm(ref.pos[expert_e] - self.start_grasp.pos[expert_e]))
+                                      moved_cm=_cm(ref.pos[expert_e] - self.start_grasp.pos[expert_e]),
+                                      hand_cm=_cm(hand - ref.pos[e]), step_cm=_cm(keypose.pos[e] - hand))
             self.reference = (e, ref)
         return keypose
 
@@ -131,10 +138,11 @@ def check(checkpoint: Path, episodes_csv: Path, limit: int, max_decisions: int) 
 
 
 def summary(rows: list[dict]) -> list[str]:
-    """A line per logged outcome: episodes, how many closed the expert's hand, median / p90 of target_cm and
-    reached_cm over those, and how many were pushed more than 1 cm first."""
+    """A line per logged outcome: episodes, how many closed the expert's hand, median / p90 of target_cm,
+    reached_cm, hand_cm and step_cm over those, and how many were pushed more than 1 cm first."""
     lines = ["| logged outcome | episodes | never closed | other hand | target cm median / p90 | "
-             "reached cm median / p90 | pushed > 1 cm |", "|---|---|---|---|---|---|---|"]
+             "reached cm median / p90 | hand before cm median / p90 | closing step cm median / p90 | "
+             "pushed > 1 cm |", "|---|---|---|---|---|---|---|---|---|"]
     for outcome in sorted({r["logged"] for r in rows}):
         group = [r for r in rows if r["logged"] == outcome]
         closed = [r for r in group if r["decision"] > 0]
@@ -143,7 +151,8 @@ def summary(rows: list[dict]) -> list[str]:
         def stat(key):
             return " / ".join(f"{q:.1f}" for q in np.percentile([r[key] for r in right], [50, 90])) if right else "-"
         lines.append(f"| {outcome} | {len(group)} | {len(group) - len(closed)} | {len(closed) - len(right)} | "
-                     f"{stat('target_cm')} | {stat('reached_cm')} | {sum(r['moved_cm'] > 1 for r in closed)} |")
+                     f"{stat('target_cm')} | {stat('reached_cm')} | {stat('hand_cm')} | {stat('step_cm')} | "
+                     f"{sum(r['moved_cm'] > 1 for r in closed)} |")
     return lines
 
 

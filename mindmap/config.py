@@ -29,6 +29,10 @@ class TaskConfig:
     record_every: int = 1             # record one frame every this many control steps (paper: every)
     max_steps: int = 500              # expert episode cap in control steps
     keypose_timeout: int = 40         # control steps before a keypose counts as reached anyway
+    # humanoid side grasps (drill_in_box, stick_in_bin): the expert's pick slides this much further in along the
+    # palm normal, metres. drill_in_box's grasp fails 8 of 8 seeds 2 cm short and none 5 cm deeper, and the
+    # policies close 1.4-2.1 cm short (results/grasp_tolerance/drill_in_box-palm_normal.md)
+    grasp_depth: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -144,7 +148,7 @@ STAGE_DEPENDENCIES = {
 # Fields added after runs were cached and published, with their defaults: a config that keeps the default
 # hashes as before the field existed, so caches and runs.csv rows stay valid (add new fields here).
 LATER_FIELDS = {"model.external_without_robot": False, "reconstruction.keep_decision_frames": False,
-                "model.external_grid_scale": 1, "features.append_colour": False}
+                "model.external_grid_scale": 1, "features.append_colour": False, "task.grasp_depth": 0.0}
 
 
 def later_fields_set(cfg: ExperimentConfig) -> list[str]:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from mindmap.config import ExperimentConfig, apply_overrides
+from mindmap.config import ConfigError, ExperimentConfig, apply_overrides
 from mindmap.registry import PRESETS, VARIANTS
 
 
@@ -119,9 +119,13 @@ def build_config(task: str = "cube_stacking", variant: str = "mindmap", seed: in
     """The config of one run: defaults -> preset -> variant -> overrides. Unknown names raise."""
     from mindmap.registry import TASKS
     import mindmap.sim  # noqa: F401  registers the tasks
-    TASKS.get(task)
+    spec = TASKS.get(task)
     cfg = ExperimentConfig(seed=seed, variant=variant, preset=preset)
     cfg = replace(cfg, task=replace(cfg.task, name=task))
     cfg = PRESETS.get(preset)(cfg)
     cfg = VARIANTS.get(variant)(cfg)
-    return apply_overrides(cfg, list(overrides))
+    cfg = apply_overrides(cfg, list(overrides))
+    if cfg.task.grasp_depth and spec.num_eef == 1:  # the arm experts grasp from above: it would change nothing
+        raise ConfigError(f"task.grasp_depth={cfg.task.grasp_depth}: only the humanoid side grasps use it "
+                          f"(drill_in_box, stick_in_bin), not {task}")
+    return cfg

@@ -87,3 +87,33 @@ def test_draw_bin_place_is_the_bin_an_episode_gets(env):
         centre, side = draw_bin_place(np.random.default_rng(seed))
         np.testing.assert_allclose(env.bin_centre[:2], centre, atol=1e-9)
         assert side == env.side and (side == "left") == (centre[1] > 0)
+
+
+def test_grasp_depth_slides_the_experts_grasp_along_the_palm_normal(env):
+    """task.grasp_depth moves the expert's slide-in (pre-grasp and grasp) by that many metres along the grasping
+    hand's palm normal and leaves the rest of the plan alone; the arm tasks reject it."""
+    from dataclasses import replace
+    from mindmap.config import ConfigError
+    from mindmap.sim import get_task
+    from mindmap.sim.humanoid.gr1 import GRASP_YAW, palm_normal
+    from mindmap.variants import build_config
+
+    def plan(depth):
+        env.cfg = replace(env.cfg, grasp_depth=depth)
+        env.reset(5)
+        return [(phase, kp.pos.copy()) for phase, kp in get_task("stick_in_bin").make_expert(env).plan()]
+
+    try:
+        base, deeper = plan(0.0), plan(0.03)
+    finally:
+        env.cfg = replace(env.cfg, grasp_depth=0.0)
+    arm = ("right", "left").index(env.side)
+    shift = 0.03 * palm_normal(env.side, GRASP_YAW[env.side])
+    assert [p for p, _ in base] == [p for p, _ in deeper]
+    for (phase, a), (_, b) in zip(base, deeper):
+        if phase in ("approach", "grasp"):
+            np.testing.assert_allclose(b[arm] - a[arm], shift, atol=1e-9)
+        elif phase == "scan":
+            np.testing.assert_allclose(b, a, atol=1e-9)
+    with pytest.raises(ConfigError, match="only the humanoid side grasps"):
+        build_config("cube_stacking", overrides=["task.grasp_depth=0.02"])

@@ -272,10 +272,11 @@ class HumanoidExpert(ScriptedExpert):
             yield self.kp("scan", yaw=y)
 
     def pick(self, arm: str, obj_axis_point: np.ndarray):
-        """Side grasp: approach beside the object, slide in along the palm normal, close, lift."""
+        """Side grasp: approach beside the object, slide in along the palm normal (task.grasp_depth further than
+        the grasp offset puts the wrist), close, lift."""
         yaw = GRASP_YAW[arm]
         q = hand_quat(arm, yaw)
-        wrist = obj_axis_point - grasp_offset_world(arm, yaw)
+        wrist = obj_axis_point - grasp_offset_world(arm, yaw) + self.env.cfg.grasp_depth * palm_normal(arm, yaw)
         pre = wrist - PREGRASP_BACKOFF * palm_normal(arm, yaw)
         yield self.kp("approach", arm, pre + [0.0, 0.0, 0.03], q, 0.0, yaw=0.0)
         yield self.kp("approach", arm, pre, q, 0.0)

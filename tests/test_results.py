@@ -65,11 +65,11 @@ def test_finished_keys_skip_ok_and_failed_rows_are_replaced(tmp_path):
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"sucess_rate": 0.5}, "unknown columns ['''sucess_rate''']"),
-    ({"git_commit": None, "_drop": "git_commit"}, "missing columns ['''git_commit''']"),
-    ({"status": "done"}, "status '''done'''; allowed: ok, failed"),
+    ({"sucess_rate": 0.5}, "unknown columns ['sucess_rate']"),
+    ({"git_commit": None, "_drop": "git_commit"}, "missing columns ['git_commit']"),
+    ({"status": "done"}, "status 'done'; allowed: ok, failed"),
     ({"successes": 11}, "expected 0 <= successes <= episodes"),
-    ({"seed": "one"}, "seed='''one'''; expected an integer"),
+    ({"seed": "one"}, "seed='one'; expected an integer"),
     ({"error": "boom"}, "must be empty when ok"),
     ({"success_rate": 0.9}, "success_rate=0.9 but successes/episodes=0.600000"),
 ])
@@ -304,19 +304,19 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     mug = build_config("mug_in_drawer", "diffuser_actor", seed=2, preset="smoke",
                        overrides=["reconstruction.keep_decision_frames=true"])
     stick = build_config("stick_in_bin", "mindmap", preset="smoke")
-    first_stage, first_stage_iterations = tmp_path / "train" / "mug-first", mug.train.iterations  # mug'''s first stage
+    first_stage, first_stage_iterations = tmp_path / "train" / "mug-first", mug.train.iterations  # mug's first stage
     first_stage.mkdir(parents=True)
     save_config(mug, first_stage)
     mug = replace(mug, train=replace(mug.train, iterations=7, init_from=str(first_stage)))
     stick = replace(stick, train=replace(stick.train, init_from=str(tmp_path / "train" / "gone")))  # cache lost
     assert TASK_VERSIONS["stick_in_bin"] == 2
-    runs = {f"mug-{stage_hash(mug, '''eval''')}": mug, "mug-renamed": mug,  # a name no version hashes to: "?"
-            f"stick-{stage_hash(stick, '''eval''', task_version=1)}": stick}  # made before stick_in_bin v2
+    runs = {f"mug-{stage_hash(mug, 'eval')}": mug, "mug-renamed": mug,  # a name no version hashes to: "?"
+            f"stick-{stage_hash(stick, 'eval', task_version=1)}": stick}  # made before stick_in_bin v2
     episodes = [EpisodeResult(0, True, 90, 8, 1.0, ""), EpisodeResult(1, False, 500, 20, 1.0, "not_picked"),
                 EpisodeResult(2, False, 300, 12, 1.0, "not_picked"), EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")]
     cache, results = tmp_path / "cache", tmp_path / "results"
-    homes = {"mug-renamed": [results / "paper" / "episodes"],  # only a sweep'''s copy survives: still counted
-             f"stick-{stage_hash(stick, '''eval''', task_version=1)}": [cache / "eval", results / "paper" / "episodes"]}
+    homes = {"mug-renamed": [results / "paper" / "episodes"],  # only a sweep's copy survives: still counted
+             f"stick-{stage_hash(stick, 'eval', task_version=1)}": [cache / "eval", results / "paper" / "episodes"]}
     for name, cfg in runs.items():
         for home in homes.get(name, [cache / "eval"]):  # a run in the cache and in results/ is one row
             (home / name).mkdir(parents=True)
@@ -404,8 +404,8 @@ def test_grasp_end_labels():
 
 
 @pytest.mark.slow
-# drill_in_box succeeds once the lowered drill is inside the open box and robosuite'''s grasp check is off, which
-# happens before the expert'''s hand opens: the episode ends with the closed hand still touching the drill
+# drill_in_box succeeds once the lowered drill is inside the open box and robosuite's grasp check is off, which
+# happens before the expert's hand opens: the episode ends with the closed hand still touching the drill
 @pytest.mark.parametrize("task, expected", [("mug_in_drawer", "opened_over_target"),
                                             ("stick_in_bin", "opened_over_target"), ("drill_in_box", "held_at_end")])
 def test_grasp_tracer_follows_the_expert_to_the_target_bin(task, expected):
@@ -423,7 +423,7 @@ def test_grasp_tracer_follows_the_expert_to_the_target_bin(task, expected):
         env.close()
     assert result.success, result
     assert tool.label(end) == expected, end
-    assert end.miss_cm < 10, end  # the grasp ended over the target'''s inner footprint
+    assert end.miss_cm < 10, end  # the grasp ended over the target's inner footprint
     dx, dy = (a - b for a, b in zip(end.object_xyz[:2], end.target_xy))  # miss_cm is measured from target_xy
     assert math.hypot(dx, dy) * 100 == pytest.approx(end.miss_cm, abs=0.2), end
     assert 30 < end.held_steps < result.steps, end  # grasped for the carry only
@@ -434,7 +434,7 @@ def test_grasp_tracer_follows_the_expert_to_the_target_bin(task, expected):
 
 @pytest.mark.slow
 def test_grasp_check_measures_how_far_from_the_experts_grasp_a_hand_closes():
-    """The expert'''s own closing keypose is 0 cm from the reference; the same keypose shifted 3 cm in world x is
+    """The expert's own closing keypose is 0 cm from the reference; the same keypose shifted 3 cm in world x is
     3 cm off, all in dx; an actor that never closes is recorded as such; the episode stops after the grasp."""
     from dataclasses import replace
     from mindmap.evaluate import ExpertActor, IdleActor, run_episode
@@ -467,7 +467,7 @@ def test_grasp_check_measures_how_far_from_the_experts_grasp_a_hand_closes():
     expert, result = records["expert"]
     assert expert.decision == result.decisions and expert.arm == expert.expert_arm, expert  # the last decision closed
     assert expert.target_cm == 0.0 and expert.rot_deg == 0.0 and expert.moved_cm == 0.0 and expert.reached_cm < 1.0
-    assert result.steps < 300 and not result.success  # stopped at the grasp, long before the expert'''s ~400 steps
+    assert result.steps < 300 and not result.success  # stopped at the grasp, long before the expert's ~400 steps
     shifted = records["shifted"][0]
     assert shifted.target_cm == pytest.approx(3.0, abs=0.1) and shifted.dx_cm == pytest.approx(3.0, abs=0.1), shifted
     assert abs(shifted.dy_cm) < 0.1 and abs(shifted.dz_cm) < 0.1 and shifted.reached_cm > 2.0, shifted
@@ -522,7 +522,7 @@ def test_git_commit_is_dirty_for_code_changes_but_not_for_results(tmp_path):
 
 def test_feature_stability_measures_how_far_blending_smooths_map_features():
     """A static synthetic table seen from four poses, every frame a decision: with the colours the same in every
-    frame no voxel'''s feature changes (much less than two voxels''' differ); with new colours each frame, EMA voxels
+    frame no voxel's feature changes (much less than two voxels' differ); with new colours each frame, EMA voxels
     change less than overwritten ones, in every region; the grasp region counts only the pairs up to the grasp."""
     from dataclasses import replace
     import numpy as np
@@ -562,7 +562,7 @@ def test_feature_stability_measures_how_far_blending_smooths_map_features():
     assert all(0 < len(v) <= 500 for v in grasp.values())  # the table around the origin, one pair: 0 -> 1
     assert set(painted) == {"whole map", "under the grasp, 6 cm", "under the place, 6 cm"}
     assert whole["overwrite"].mean() < 0.2 * noisy["whole map"]["overwrite"].mean()  # the view moved it
-    assert whole["overwrite"].mean() < 0.5 * whole[tool.REFERENCE].mean()  # one surface'''s voxel vs two surfaces'''
+    assert whole["overwrite"].mean() < 0.5 * whole[tool.REFERENCE].mean()  # one surface's voxel vs two surfaces'
     for region in noisy.values():
         assert region["ema"].mean() < 0.5 * region["overwrite"].mean()
 
@@ -589,7 +589,7 @@ def test_swap_test_classes_a_grasp_by_colour_or_place():
 
 @pytest.mark.slow
 def test_swap_test_sees_the_expert_follow_the_colour():
-    """The expert grasps green wherever it is: in the exchanged scene at red'''s old place, so "colour"."""
+    """The expert grasps green wherever it is: in the exchanged scene at red's old place, so "colour"."""
     from mindmap.evaluate import ExpertActor
     from mindmap.sim import get_task
     from mindmap.sim.arm.cube_stacking import ORDER

@@ -28,8 +28,10 @@ def stage_dir(cfg: ExperimentConfig, root: Path, stage: str) -> Path:
 
 def stage_lock(out: Path):
     """Exclusive lock on `<cache>/locks/<stage>-<name>.lock`: variants of a task share its demos and dataset,
-    so runs in parallel (--jobs, two sweeps) would otherwise build the same directory at once; the second
-    one waits, then finds it finished. Kept out of the stage folders, which tools list."""
+    and a sweep started twice (--jobs, a resubmitted job) runs the same trainings and evaluations, so runs in
+    parallel would otherwise write the same directory at once; the second one waits, then finds it finished.
+    Taken in the order eval -> train -> dataset -> demos, so two runs never wait on each other. Kept out of the
+    stage folders, which tools list."""
     locks = out.parent.parent / "locks"
     locks.mkdir(parents=True, exist_ok=True)
     return exclusive_lock(locks / f"{out.parent.name}-{out.name}.lock")
@@ -64,17 +66,20 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
     out = stage_dir(cfg, root, "train")
     if (out / DONE).is_file():
         return out
-    data_dir = dataset_stage(cfg, root, progress)
-    meta = load_meta(data_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if (data_dir / "pca.npz").is_file():  # the checkpoint carries its feature reduction with it
-        shutil.copyfile(data_dir / "pca.npz", out / "pca.npz")
-    start = time.perf_counter()
-    summary = train(cfg, KeyposeDataset(data_dir, "train", cfg.train.val_fraction),
-                    KeyposeDataset(data_dir, "val", cfg.train.val_fraction), out,
-                    feature_dim=meta["feature_dim"], num_eef=meta["num_eef"], has_head=meta["has_head"],
-                    workspace=tuple(meta["workspace"]))
-    _write_json(out / DONE, {"wall_s": time.perf_counter() - start, "dataset": str(data_dir), **summary})
+    with stage_lock(out):
+        if (out / DONE).is_file():  # another process trained it while this one waited
+            return out
+        data_dir = dataset_stage(cfg, root, progress)
+        meta = load_meta(data_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        if (data_dir / "pca.npz").is_file():  # the checkpoint carries its feature reduction with it
+            shutil.copyfile(data_dir / "pca.npz", out / "pca.npz")
+        start = time.perf_counter()
+        summary = train(cfg, KeyposeDataset(data_dir, "train", cfg.train.val_fraction),
+                        KeyposeDataset(data_dir, "val", cfg.train.val_fraction), out,
+                        feature_dim=meta["feature_dim"], num_eef=meta["num_eef"], has_head=meta["has_head"],
+                        workspace=tuple(meta["workspace"]))
+        _write_json(out / DONE, {"wall_s": time.perf_counter() - start, "dataset": str(data_dir), **summary})
     return out
 
 
@@ -92,15 +97,16 @@ def loaded_commit() -> str:
 def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
     from mindmap.evaluate import evaluate, failure_counts
     out = stage_dir(cfg, root, "eval")
-    if not (out / DONE).is_file():
-        checkpoint = train_stage(cfg, root, progress)
-        out.mkdir(parents=True, exist_ok=True)
-        save_config(cfg, out)
-        results = evaluate(cfg, "policy", checkpoint, out_csv=out / "episodes.csv", progress=progress,
-                           resume=True)  # a killed evaluation keeps its finished episodes
-        _write_json(out / DONE, {"wall_s": sum(r.wall_s for r in results), "episodes": len(results),
-                                 "successes": sum(r.success for r in results), "failures": failure_counts(results),
-                                 "git_commit": loaded_commit()})
+    with stage_lock(out):
+        if not (out / DONE).is_file():
+            checkpoint = train_stage(cfg, root, progress)
+            out.mkdir(parents=True, exist_ok=True)
+            save_config(cfg, out)
+            results = evaluate(cfg, "policy", checkpoint, out_csv=out / "episodes.csv", progress=progress,
+                               resume=True)  # a killed evaluation keeps its finished episodes
+            _write_json(out / DONE, {"wall_s": sum(r.wall_s for r in results), "episodes": len(results),
+                                     "successes": sum(r.success for r in results),
+                                     "failures": failure_counts(results), "git_commit": loaded_commit()})
     return json.loads((out / DONE).read_text())
 
 

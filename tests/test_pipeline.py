@@ -190,3 +190,38 @@ def test_parallel_runs_of_one_task_build_its_shared_demos_once(tmp_path, monkeyp
     for t in threads:
         t.join()
     assert len(calls) == 1 and (calls[0] / pipeline.DONE).is_file()  # without the lock: 2
+
+
+@pytest.mark.parametrize("stage", ["train", "eval"])
+def test_a_run_started_twice_trains_and_evaluates_once(tmp_path, monkeypatch, stage):
+    """The same run in two processes at once (a sweep started twice, a resubmitted job): the second waits on
+    the stage's lock and then finds the stage finished, instead of writing the same directory beside the first."""
+    import threading
+    import mindmap.evaluate
+    import mindmap.train
+    calls = []
+
+    def slow(*args, **kwargs):  # a stand-in stage: long enough for the other thread to arrive first
+        calls.append(stage)
+        time.sleep(0.3)
+        return [] if stage == "eval" else {}
+
+    cfg = build_config("cube_stacking", preset="smoke")
+    if stage == "train":
+        monkeypatch.setattr(pipeline, "dataset_stage", lambda *a: tmp_path)
+        monkeypatch.setattr("mindmap.data.builder.load_meta", lambda d: {
+            "feature_dim": 1, "num_eef": 1, "has_head": False, "workspace": (0,) * 6})
+        monkeypatch.setattr("mindmap.data.dataset.KeyposeDataset", lambda *a: None)
+        monkeypatch.setattr(mindmap.train, "train", slow)
+        run = pipeline.train_stage
+    else:
+        monkeypatch.setattr(pipeline, "train_stage", lambda *a: tmp_path)
+        monkeypatch.setattr(mindmap.evaluate, "evaluate", slow)
+        run = pipeline.eval_stage
+    threads = [threading.Thread(target=run, args=(cfg, tmp_path, False)) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert calls == [stage]  # without the lock: [stage, stage]
+    assert (pipeline.stage_dir(cfg, tmp_path, stage) / pipeline.DONE).is_file()

@@ -19,6 +19,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mindmap.atomic import save_figure  # noqa: E402
+from mindmap.cli import entry_point  # noqa: E402
+from mindmap.config import ConfigError  # noqa: E402
 from mindmap.evaluate import run_episode  # noqa: E402
 from visualize_attention import load_actor  # noqa: E402
 
@@ -53,6 +55,7 @@ def draw(rows: list, path: Path, title: str, max_cols: int = 14) -> None:
     save_figure(fig, path, dpi=100)
 
 
+@entry_point
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", type=Path, required=True)
@@ -63,8 +66,7 @@ def main(argv=None) -> int:
                         help="eval or sampler override, e.g. --set eval.max_steps=300")
     args = parser.parse_args(argv)
     if args.columns < 1:
-        print(f"--columns {args.columns}: expected at least 1 decision per row", file=sys.stderr)
-        return 2
+        raise ConfigError(f"--columns {args.columns}: expected at least 1 decision per row")
     cfg, env, actor = load_actor(args.checkpoint, args.overrides, probe=False)
     found: dict[bool, tuple] = {}
     try:

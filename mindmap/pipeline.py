@@ -64,10 +64,8 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
     from mindmap.data.dataset import KeyposeDataset
     from mindmap.train import train
     out = stage_dir(cfg, root, "train")
-    if (out / DONE).is_file():
-        return out
     with stage_lock(out):
-        if (out / DONE).is_file():  # another process trained it while this one waited
+        if (out / DONE).is_file():  # trained before, or by another process while this one waited
             return out
         data_dir = dataset_stage(cfg, root, progress)
         meta = load_meta(data_dir)

@@ -359,6 +359,25 @@ def test_sampler_check_measures_the_acting_hand_and_names_phases():
     assert tool.phase_of(batch, eef) == ["release", "look", "grasp"]
 
 
+def test_sampler_check_step_covered_is_the_fraction_of_the_demonstrated_move():
+    import math
+
+    import torch
+    spec = importlib.util.spec_from_file_location("sampler_check", ROOT / "tools" / "sampler_check.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    history_pos = torch.zeros(3, 2, 2, 3)
+    target_pos = torch.zeros(3, 2, 3)
+    target_pos[:2, 1] = torch.tensor([0.0, 0.1, 0.0])  # samples 0, 1: the left hand moves 10 cm along +y
+    target_pos[2, 1] = torch.tensor([0.0, 0.01, 0.0])   # sample 2: a 1 cm move, too short to measure
+    sampled = target_pos.clone()
+    sampled[0, 1] = torch.tensor([0.03, 0.05, 0.0])      # half way along the move (the sideways 3 cm do not count)
+    batch = dict(history_pos=history_pos, target_pos=target_pos)
+    covered = tool.step_covered(sampled, batch, torch.tensor([1, 1, 1]))
+    assert covered[:2].tolist() == pytest.approx([0.5, 1.0])
+    assert math.isnan(covered[2])
+
+
 def test_sampler_check_rotation_error_is_the_geodesic_angle_in_degrees():
     import math
 

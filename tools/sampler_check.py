@@ -11,7 +11,10 @@ rotation), closedness accuracy and the sampling time. The same fixed samples and
 used for every sampler, so the rows differ only by the sampler. `--by-phase` adds a row per phase of
 the acting hand (reach: open -> open, grasp: open -> closed, carry: closed -> closed, release:
 closed -> open; look: the head turns by more than 0.1 rad), e.g. to see whether the release keypose over
-an out-of-view bin is what fails. Head-yaw error is in degrees (humanoid tasks).
+an out-of-view bin is what fails. Head-yaw error is in degrees (humanoid tasks). "Step covered" is how much of
+the demonstrated move the sampled keypose makes: its displacement from the last history keypose projected on
+the demonstrated one, as a fraction of it (1: all the way, 0.5: half, so the hand would creep in by halves),
+median over samples whose acting hand moves more than MIN_MOVE.
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ from mindmap.train import load_policy
 
 
 PHASES = ("reach", "grasp", "carry", "release", "look")
+MIN_MOVE = 0.02  # metres: shorter demonstrated moves give no meaningful step fraction
 
 
 def acting_eef(batch: dict) -> torch.Tensor:
@@ -58,9 +62,20 @@ def rotation_error(rot6d: torch.Tensor, target_rot6d: torch.Tensor) -> torch.Ten
     return torch.rad2deg(torch.acos(cos))
 
 
+def step_covered(sampled_pos: torch.Tensor, batch: dict, eef: torch.Tensor) -> torch.Tensor:
+    """(B,) fraction of the demonstrated move of hand `eef` (from the last history keypose to the target) that
+    the sampled position makes along it; NaN where the demonstrated move is under MIN_MOVE."""
+    rows = torch.arange(len(eef))
+    start = batch["history_pos"][rows, -1, eef]
+    demonstrated = batch["target_pos"][rows, eef] - start
+    length = demonstrated.norm(dim=-1)
+    fraction = ((sampled_pos[rows, eef] - start) * demonstrated).sum(-1) / length.clamp_min(1e-9) ** 2
+    return torch.where(length > MIN_MOVE, fraction, torch.full_like(fraction, float("nan")))
+
+
 def measure(policy, batch: dict, sampler: str, steps: int) -> tuple[torch.Tensor, ...]:
     """Per sample: acting-hand position error (cm), its rotation error (deg), closedness hit, head-yaw error
-    (degrees, 0 without a head); and the sampling time (s)."""
+    (degrees, 0 without a head), step covered (NaN for short moves); and the sampling time (s)."""
     start = time.perf_counter()
     out = policy.sample(batch, generator=torch.Generator().manual_seed(0), sampler=sampler, steps=steps)
     seconds = time.perf_counter() - start
@@ -70,13 +85,16 @@ def measure(policy, batch: dict, sampler: str, steps: int) -> tuple[torch.Tensor
     closed = ((out["closedness"] > 0.5).float() == batch["target_closedness"]).all(dim=1).float()
     yaw = (out["head_yaw"] - batch["target_head_yaw"]).abs().rad2deg() if "target_head_yaw" in batch \
         else torch.zeros(len(error))
-    return error, rotation, closed, yaw, seconds
+    return error, rotation, closed, yaw, step_covered(out["pos"], batch, eef), seconds
 
 
-def summary(error: torch.Tensor, rotation: torch.Tensor, closed: torch.Tensor, yaw: torch.Tensor) -> str:
+def summary(error: torch.Tensor, rotation: torch.Tensor, closed: torch.Tensor, yaw: torch.Tensor,
+            covered: torch.Tensor) -> str:
+    moves = covered[~covered.isnan()]
+    step = f"{float(moves.median()):.2f} ({len(moves)})" if len(moves) else "-"
     return (f"{len(error)} | {float(error.median()):.1f} | {float(error.quantile(0.9)):.1f} "
             f"| {float(rotation.median()):.1f} | {float(rotation.quantile(0.9)):.1f} | {float(closed.mean()):.2f}"
-            f" | {float(yaw.median()):.1f} | {float(yaw.quantile(0.9)):.1f}")
+            f" | {float(yaw.median()):.1f} | {float(yaw.quantile(0.9)):.1f} | {step}")
 
 
 def main(argv=None) -> int:
@@ -99,7 +117,8 @@ def main(argv=None) -> int:
     lines = [f"checkpoint `{args.checkpoint.name}`, {args.samples or 'all'} samples per split, noise seed 0", "",
              "| split | sampler | phase | samples | position error median (cm) | p90 (cm) "
              "| rotation error median (deg) | p90 (deg) | closedness accuracy "
-             "| head yaw error median (deg) | p90 (deg) | time (s) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| head yaw error median (deg) | p90 (deg) | step covered median (moves > 2 cm) | time (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for split in args.splits:
         data = KeyposeDataset(args.dataset, split, cfg.train.val_fraction)
         count = len(data) if args.samples <= 0 else min(len(data), args.samples)
@@ -108,13 +127,14 @@ def main(argv=None) -> int:
         batch = {k: torch.stack([item[k] for item in items]) for k in items[0]}
         phases = np.array(phase_of(batch, acting_eef(batch)))
         for name, steps in samplers:
-            error, rotation, closed, yaw, seconds = measure(policy, batch, name, steps)
+            error, rotation, closed, yaw, covered, seconds = measure(policy, batch, name, steps)
             first = len(lines)
-            lines.append(f"| {split} | {name}-{steps} | all | {summary(error, rotation, closed, yaw)} | {seconds:.1f} |")
+            lines.append(f"| {split} | {name}-{steps} | all | {summary(error, rotation, closed, yaw, covered)} "
+                         f"| {seconds:.1f} |")
             for phase in PHASES if args.by_phase else ():
                 pick = torch.from_numpy(phases == phase)
                 if pick.any():
-                    rows = summary(error[pick], rotation[pick], closed[pick], yaw[pick])
+                    rows = summary(error[pick], rotation[pick], closed[pick], yaw[pick], covered[pick])
                     lines.append(f"| {split} | {name}-{steps} | {phase} | {rows} | |")
             print("\n".join(lines[first:]), flush=True)
     if args.out:

@@ -17,6 +17,15 @@ from mindmap.results import COLUMNS, aggregate, append_run, finished_keys, read_
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def load_tool(name: str = "reproduce_paper_table", folder: Path = ROOT / "tools"):
+    """The script folder/name.py as a module (the tools are scripts, not a package)."""
+    spec = importlib.util.spec_from_file_location(name, folder / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while being defined
+    spec.loader.exec_module(module)
+    return module
+
+
 def ok(task, variant, seed, successes, episodes=10):
     return run_row(task, variant, seed, episodes=episodes, successes=successes, train_time_s=1.0,
                    eval_time_s=2.0, config_hash="h", git_commit="c")
@@ -230,14 +239,6 @@ def test_cli_rewrites_table_and_plot_beside_the_csv(tmp_path, capsys):
 
 # ---------------------------------------------------------------- tools/reproduce_paper_table.py
 
-def load_tool():
-    spec = importlib.util.spec_from_file_location("reproduce_paper_table", ROOT / "tools" / "reproduce_paper_table.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up while being defined
-    spec.loader.exec_module(module)
-    return module
-
-
 def write_csv(path, rows):
     for row in rows:
         append_run(path, row)
@@ -297,9 +298,7 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     from mindmap.config import save_config
     from mindmap.evaluate import EpisodeResult, write_episodes_csv
     from mindmap.variants import build_config
-    spec = importlib.util.spec_from_file_location("failure_table", ROOT / "tools" / "failure_table.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("failure_table")
     from mindmap.config import TASK_VERSIONS, stage_hash
     mug = build_config("mug_in_drawer", "diffuser_actor", seed=2, preset="smoke",
                        overrides=["reconstruction.keep_decision_frames=true"])
@@ -339,9 +338,7 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
 
 def test_sampler_check_measures_the_acting_hand_and_names_phases():
     import torch
-    spec = importlib.util.spec_from_file_location("sampler_check", ROOT / "tools" / "sampler_check.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("sampler_check")
     history_pos = torch.zeros(3, 3, 2, 3)
     target_pos = torch.zeros(3, 2, 3)
     target_pos[1, 0, 0] = 0.1  # sample 1: the right hand (0) moves, the left stays
@@ -363,9 +360,7 @@ def test_sampler_check_step_covered_is_the_fraction_of_the_demonstrated_move():
     import math
 
     import torch
-    spec = importlib.util.spec_from_file_location("sampler_check", ROOT / "tools" / "sampler_check.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("sampler_check")
     history_pos = torch.zeros(3, 2, 2, 3)
     target_pos = torch.zeros(3, 2, 3)
     target_pos[:2, 1] = torch.tensor([0.0, 0.1, 0.0])  # samples 0, 1: the left hand moves 10 cm along +y
@@ -383,9 +378,7 @@ def test_sampler_check_rotation_error_is_the_geodesic_angle_in_degrees():
 
     import torch
     from mindmap.policy.geometry import matrix_to_rot6d
-    spec = importlib.util.spec_from_file_location("sampler_check", ROOT / "tools" / "sampler_check.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("sampler_check")
 
     def about_z(deg):
         c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
@@ -399,10 +392,7 @@ def test_sampler_check_rotation_error_is_the_geodesic_angle_in_degrees():
 # ---------------------------------------------------------------- tools/diagnose_drops.py
 
 def _diagnose_drops():
-    spec = importlib.util.spec_from_file_location("diagnose_drops", ROOT / "tools" / "diagnose_drops.py")
-    tool = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = tool  # dataclasses look their module up there
-    spec.loader.exec_module(tool)
+    tool = load_tool("diagnose_drops")
     return tool
 
 
@@ -459,10 +449,7 @@ def test_grasp_check_measures_how_far_from_the_experts_grasp_a_hand_closes():
     from mindmap.evaluate import ExpertActor, IdleActor, run_episode
     from mindmap.sim import get_task
     from mindmap.variants import build_config
-    spec = importlib.util.spec_from_file_location("grasp_check", ROOT / "tools" / "grasp_check.py")
-    tool = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = tool  # dataclasses look their module up there
-    spec.loader.exec_module(tool)
+    tool = load_tool("grasp_check")
 
     class Shifted(ExpertActor):  # moves only the hand that closes, only on the closing keypose
         def choose_next(self):
@@ -506,9 +493,7 @@ def test_plot_training_draws_a_warm_started_stage_after_its_parent(tmp_path):
     from dataclasses import replace
     from mindmap.config import save_config
     from mindmap.variants import build_config
-    spec = importlib.util.spec_from_file_location("plot_training", ROOT / "tools" / "plot_training.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("plot_training")
     cfg = build_config("mug_in_drawer", preset="smoke")
     first, second = tmp_path / "first", tmp_path / "second"
     first.mkdir(), second.mkdir()
@@ -550,9 +535,7 @@ def test_feature_stability_measures_how_far_blending_smooths_map_features():
     from mindmap.reconstruction.synthetic import intrinsics_matrix, orbit_poses, render, table_scene
     from mindmap.sim import get_task
     from mindmap.variants import build_config
-    spec = importlib.util.spec_from_file_location("feature_stability", ROOT / "tools" / "feature_stability.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("feature_stability")
     k, poses, scene = intrinsics_matrix(56, 56), orbit_poses(4, radius=0.5, height=0.4), table_scene()
     depth = np.stack([render(scene, k, pose, 56, 56)[0] for pose in poses])
     task = replace(get_task("mug_in_drawer"), workspace=(-1.0, -1.0, -0.1, 1.0, 1.0, 1.0))
@@ -589,9 +572,7 @@ def test_feature_stability_measures_how_far_blending_smooths_map_features():
 # ---------------------------------------------------------------- results/cube_swap/swap_test.py
 
 def _swap_test_module():
-    spec = importlib.util.spec_from_file_location("swap_test", ROOT / "results" / "cube_swap" / "swap_test.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("swap_test", ROOT / "results" / "cube_swap")
     return tool
 
 
@@ -629,9 +610,7 @@ def test_swap_test_sees_the_expert_follow_the_colour():
 
 def _rollout_strip():
     sys.path.insert(0, str(ROOT / "tools"))  # it imports its sibling visualize_attention
-    spec = importlib.util.spec_from_file_location("rollout_strip", ROOT / "tools" / "rollout_strip.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("rollout_strip")
     return tool
 
 

@@ -8,16 +8,16 @@ closedness of both hands and the head yaw (radians). The replay is the logged ep
 import sys
 from pathlib import Path
 
-import numpy as np
+from mindmap.evaluate import checkpoint_config, make_actor, run_episode
+from palm_summary import palm_components  # this directory is on the path when run as a script
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-from mindmap.evaluate import checkpoint_config, make_actor, run_episode
-from grasp_check import expert_grasp
-from mindmap.sim.humanoid.gr1 import ARMS, GRASP_YAW, palm_normal
+from grasp_check import expert_grasp  # noqa: E402
 
 ckpt, seed, n = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 cfg = checkpoint_config(ckpt, [])
 env, actor = make_actor(cfg, "policy", ckpt)
+
 
 class Trace:
     """An actor wrapper that prints each decision and stops after n."""
@@ -35,11 +35,10 @@ class Trace:
             return None
         kp = actor.choose_next()
         self.k += 1
-        normal = palm_normal(ARMS[self.e], GRASP_YAW[ARMS[self.e]])
         line = f"{self.k:3d} closed={kp.closedness.round(0)}"
         for name, pos in (("kp", kp.pos[self.e]), ("hand", env.robot_state().pos[self.e])):
-            d = (pos - self.ref.pos[self.e]) * 100
-            line += f" | {name}: along {d @ normal:+6.1f} across {np.linalg.norm(d - (d @ normal) * normal):5.1f}"
+            along, across = palm_components(self.e, (pos - self.ref.pos[self.e]) * 100)
+            line += f" | {name}: along {along:+6.1f} across {across:5.1f}"
         print(f"{line} | head yaw {kp.head_yaw:+.2f}", flush=True)
         return kp
 

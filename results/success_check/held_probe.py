@@ -19,11 +19,11 @@ print("|---|---|---|---|---|---|---|")
 for depth in depths:
     cfg = build_config(task, preset="cpu", overrides=[f"task.grasp_depth={depth}"])
     env = get_task(task).make_env(cfg.task)
+    obj = env.drill if task == "drill_in_box" else env.stick
     for seed in range(1_000_000, 1_000_000 + seeds):
         env.reset(seed)
         expert = get_task(task).make_expert(env)
         count = {"held": 0, "touch": 0, "first": None, "phase": None}
-        obj = env.drill if task == "drill_in_box" else env.stick
 
         def on_step(step):
             count["held"] += env.held()

@@ -134,6 +134,11 @@ TASK_VERSIONS: dict[str, int] = {"drill_in_box": 2,    # 2: the drill is release
                                   "cube_stacking": 2,  # 2: a cube is released 12 mm above the stack
                                   "stick_in_bin": 2}   # 2: the pick aims 2.5 cm behind the stick's axis
 
+# Bumped per task when its success rule changes: only evaluations are redone (demos, datasets and checkpoints
+# keep their hashes, since the experts' demos end with the hands open either way). Absent = version 1.
+SUCCESS_VERSIONS: dict[str, int] = {"drill_in_box": 2,  # 2: both hands must be commanded open, not only
+                                    "stick_in_bin": 2}  # robosuite's grasp check false (it misses GR1 holds)
+
 # Which config parts each cached stage depends on: a stage's hash changes only when these do.
 STAGE_DEPENDENCIES = {
     "demos": ("task",),
@@ -276,11 +281,12 @@ def load_config(path: str | Path) -> ExperimentConfig:
     return from_json((path / "config.json" if path.is_dir() else path).read_text())
 
 
-def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12, task_version: int | None = None) -> str:
+def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12, task_version: int | None = None,
+               success_version: int | None = None) -> str:
     """Stable content hash of exactly the config parts `stage` depends on (see STAGE_DEPENDENCIES).
 
-    task_version (default: TASK_VERSIONS' current one) hashes as an older task version would have, which
-    tells which version an existing cache directory was made with."""
+    task_version and success_version (default: TASK_VERSIONS' and SUCCESS_VERSIONS' current ones) hash as an
+    older version would have, which tells which versions an existing cache directory was made with."""
     if stage not in STAGE_DEPENDENCIES:
         raise ConfigError(f"unknown stage {stage!r}; expected one of {', '.join(STAGE_DEPENDENCIES)}")
     data = to_dict(cfg)
@@ -298,5 +304,8 @@ def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12, task_version
     version = TASK_VERSIONS.get(cfg.task.name, 1) if task_version is None else task_version
     if "task" in STAGE_DEPENDENCIES[stage] and version != 1:
         payload["task_version"] = version
+    success = SUCCESS_VERSIONS.get(cfg.task.name, 1) if success_version is None else success_version
+    if stage == "eval" and success != 1:
+        payload["success_version"] = success
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(f"{stage}:{blob}".encode()).hexdigest()[:length]

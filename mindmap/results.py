@@ -189,6 +189,13 @@ def append_run(csv_path: str | Path, row: dict) -> dict:
     return new
 
 
+def remove_runs(csv_path: str | Path, keys: set[RunKey]) -> None:
+    """Drop the rows with these (task, variant, seed) keys from runs.csv, atomically, under append_run's lock."""
+    path = Path(csv_path)
+    with _locked(path):
+        atomic_write_text(path, _csv_text([r for r in read_runs(path) if run_key(r) not in keys]))
+
+
 def _remove_stale_tmp(path: Path) -> None:
     """Delete tmp files of writers killed before their os.replace (safe: we hold the lock)."""
     for tmp in path.parent.glob(f".{path.name}.*.tmp"):

@@ -83,6 +83,20 @@ def test_task_version_remakes_only_that_tasks_caches(monkeypatch):
     assert [stage_hash(mug, s) for s in stages] == mug_hashes
 
 
+def test_success_version_redoes_only_that_tasks_evaluations(monkeypatch):
+    """A new success rule changes the eval hash and no other: demos, datasets and checkpoints are reused."""
+    import mindmap.config as config
+    drill, mug = (build_config(t, "mindmap", seed=0, preset="cpu") for t in ("drill_in_box", "mug_in_drawer"))
+    assert config.SUCCESS_VERSIONS["drill_in_box"] == 2 and "mug_in_drawer" not in config.SUCCESS_VERSIONS
+    current = {s: stage_hash(drill, s) for s in ("demos", "dataset", "train", "eval")}
+    assert stage_hash(drill, "eval", success_version=1) != current["eval"]
+    monkeypatch.setitem(config.SUCCESS_VERSIONS, "drill_in_box", 1)  # version 1 is the unversioned hash
+    assert stage_hash(drill, "eval") == stage_hash(drill, "eval", success_version=1)
+    assert {s: stage_hash(drill, s) for s in ("demos", "dataset", "train")} == {
+        s: h for s, h in current.items() if s != "eval"}
+    assert stage_hash(mug, "eval", success_version=1) == stage_hash(mug, "eval")
+
+
 def test_a_later_field_at_its_default_leaves_every_stage_hash_as_before():
     """Caches and runs.csv rows made before the field existed stay valid; a non-default value is a new run."""
     from dataclasses import replace

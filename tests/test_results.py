@@ -253,6 +253,8 @@ def test_reproduce_paper_table_from_csvs(tmp_path, capsys):
     write_csv(tmp_path / "ablations" / "runs.csv", [
         ok("cube_stacking", "mindmap", 0, 4), ok("mug_in_drawer", "mindmap", 0, 10),
         ok("cube_stacking", "recon_only", 0, 3)])
+    write_csv(tmp_path / "paper-success1" / "runs.csv", [  # an older success rule: only where nothing else is
+        ok("drill_in_box", "mindmap", 0, 10), ok("stick_in_bin", "diffuser_actor", 0, 2)])
     out = tmp_path / "paper_comparison.md"
     assert tool.main(["--from", str(tmp_path), "--out", str(out)]) == 0
     text = capsys.readouterr().out
@@ -263,6 +265,9 @@ def test_reproduce_paper_table_from_csvs(tmp_path, capsys):
     assert "| GR00T N1 | not runnable here | – (humanoid 54 %) | n/a | – |" in table1
     assert "no offline weights" in table1 and "~2B" in table1
     assert "diffuser_actor × Mug in Drawer (1 failed)" in table1 and "privileged_camera (all tasks)" in table1
+    assert "paper-success1/runs.csv: diffuser_actor × Stick in Bin: upper bounds, counted before" in table1
+    assert "| 70 % [40-89] | 78 % |" in table1  # drill: the current 7/10, not the superseded 10/10
+    assert "| – | 21 % | 20 % [6-51] | 14 % |" in table1  # stick: the superseded DA cell fills the gap
     assert "| mindmap (baseline) | 70 % [" in table2 and "| 40 % [17-69] | 47 % |" in table2
     assert "| reconstruction only | 30 % [11-60] (1/2 tasks) | 63 % |" in table2
     assert "| 31 % |" in table2 and "| 98 % |" in table2 and "no_vfm (all tasks)" in table2
@@ -310,12 +315,13 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     stick = replace(stick, train=replace(stick.train, init_from=str(tmp_path / "train" / "gone")))  # cache lost
     assert TASK_VERSIONS["stick_in_bin"] == 2
     runs = {f"mug-{stage_hash(mug, 'eval')}": mug, "mug-renamed": mug,  # a name no version hashes to: "?"
-            f"stick-{stage_hash(stick, 'eval', task_version=1)}": stick}  # made before stick_in_bin v2
+            f"stick-{stage_hash(stick, 'eval', task_version=1, success_version=1)}": stick}  # before both v2
     episodes = [EpisodeResult(0, True, 90, 8, 1.0, ""), EpisodeResult(1, False, 500, 20, 1.0, "not_picked"),
                 EpisodeResult(2, False, 300, 12, 1.0, "not_picked"), EpisodeResult(3, False, 200, 9, 1.0, "wrong_target")]
     cache, results = tmp_path / "cache", tmp_path / "results"
     homes = {"mug-renamed": [results / "paper" / "episodes"],  # only a sweep's copy survives: still counted
-             f"stick-{stage_hash(stick, 'eval', task_version=1)}": [cache / "eval", results / "paper" / "episodes"]}
+             f"stick-{stage_hash(stick, 'eval', task_version=1, success_version=1)}": [cache / "eval",
+                                                                                       results / "paper" / "episodes"]}
     for name, cfg in runs.items():
         for home in homes.get(name, [cache / "eval"]):  # a run in the cache and in results/ is one row
             (home / name).mkdir(parents=True)
@@ -329,9 +335,30 @@ def test_failure_table_counts_reasons_per_run(tmp_path):
     assert lines[2:] == [
         mug_row.format(1) + " 4 | 1 (25 %) | 2 | 1 |",
         mug_row.format("?") + " 4 | 1 (25 %) | 2 | 1 |",
-        f"| stick_in_bin | mindmap | 0 | 1 | 2 | {stick.reconstruction.num_vertices} | - | {stick.train.iterations}+? "
+        f"| stick_in_bin | mindmap | 0 | 1, success 1 | 2 | {stick.reconstruction.num_vertices} | - | {stick.train.iterations}+? "
         "| 4 | 1 (25 %) | 2 | 1 |"]
     assert tool.main(["--cache", str(tmp_path / "nowhere"), "--results", str(tmp_path / "nowhere")]) == 2
+
+
+# ---------------------------------------------------------------- tools/move_runs.py
+
+def test_move_runs_takes_rows_and_their_episodes_along(tmp_path, capsys):
+    tool = load_tool("move_runs")
+    src, dst = tmp_path / "paper", tmp_path / "paper-success1"
+    write_csv(src / "runs.csv", [ok("drill_in_box", "mindmap", 0, 5), ok("mug_in_drawer", "mindmap", 0, 9),
+                                 ok("drill_in_box", "diffuser_actor", 1, 2)])
+    name = f"drill_in_box-mindmap-s0-{read_runs(src / 'runs.csv')[0]['config_hash']}"
+    (src / "episodes" / name).mkdir(parents=True)
+    (src / "episodes" / name / "episodes.csv").write_text("seed\n")
+    assert tool.main([str(src), str(dst), "--tasks", "drill_in_box", "--variants", "mindmap"]) == 0
+    assert [(r["task"], r["variant"]) for r in read_runs(src / "runs.csv")] == [
+        ("mug_in_drawer", "mindmap"), ("drill_in_box", "diffuser_actor")]
+    assert [(r["task"], r["successes"]) for r in read_runs(dst / "runs.csv")] == [("drill_in_box", 5)]
+    assert (dst / "episodes" / name / "episodes.csv").is_file() and not (src / "episodes" / name).exists()
+    assert "50 %" in (dst / "table.md").read_text() and "50 %" not in (src / "table.md").read_text()  # 5 of 10
+    assert tool.main([str(src), str(dst), "--tasks", "stick_in_bin"]) == 2
+    assert "no row of" in capsys.readouterr().err
+    assert tool.main([str(tmp_path / "nowhere"), str(dst), "--tasks", "drill_in_box"]) == 2
 
 
 # ---------------------------------------------------------------- tools/sampler_check.py
@@ -413,11 +440,9 @@ def test_grasp_end_labels():
 
 
 @pytest.mark.slow
-# drill_in_box succeeds once the lowered drill is inside the open box and robosuite's grasp check is off, which
-# happens before the expert's hand opens: the episode ends with the closed hand still touching the drill
-@pytest.mark.parametrize("task, expected", [("mug_in_drawer", "opened_over_target"),
-                                            ("stick_in_bin", "opened_over_target"), ("drill_in_box", "held_at_end")])
-def test_grasp_tracer_follows_the_expert_to_the_target_bin(task, expected):
+# until config.SUCCESS_VERSIONS 2, drill_in_box "succeeded" here with the expert's closed hand still on the drill
+@pytest.mark.parametrize("task", ["mug_in_drawer", "stick_in_bin", "drill_in_box"])
+def test_grasp_tracer_follows_the_expert_to_the_target_bin(task):
     from mindmap.evaluate import ExpertActor, run_episode
     from mindmap.sim import get_task
     from mindmap.variants import build_config
@@ -431,7 +456,7 @@ def test_grasp_tracer_follows_the_expert_to_the_target_bin(task, expected):
     finally:
         env.close()
     assert result.success, result
-    assert tool.label(end) == expected, end
+    assert tool.label(end) == "opened_over_target", end
     assert end.miss_cm < 10, end  # the grasp ended over the target's inner footprint
     dx, dy = (a - b for a, b in zip(end.object_xyz[:2], end.target_xy))  # miss_cm is measured from target_xy
     assert math.hypot(dx, dy) * 100 == pytest.approx(end.miss_cm, abs=0.2), end

@@ -117,3 +117,20 @@ def test_grasp_depth_slides_the_experts_grasp_along_the_palm_normal(env):
             np.testing.assert_allclose(b, a, atol=1e-9)
     with pytest.raises(ConfigError, match="only the humanoid side grasps"):
         build_config("cube_stacking", overrides=["task.grasp_depth=0.02"])
+
+
+def test_a_closed_hand_on_the_stick_in_the_bin_is_not_a_success(env, monkeypatch):
+    """robosuite's grasp check misses part of the GR1 hands' holds: a hand commanded closed and touching the
+    stick still holds it (config.SUCCESS_VERSIONS 2), so a stick in the bin counts only once it is let go of."""
+    env.reset(3)
+    env.set_free_pose(env.stick, env.bin_centre)
+    env.sim.forward()
+    monkeypatch.setattr(env, "is_grasping", lambda arm, obj: False)  # the missed grasp
+    monkeypatch.setattr(env, "touching", lambda arm, obj: arm == "left")
+    assert env.in_bin()
+    env._closedness = np.array([0.0, 1.0])  # (right, left): the left hand closed on the stick
+    assert env.held() and not env.success() and env.failure_reason() == "still_held"
+    env._closedness = np.array([1.0, 0.0])  # a closed hand away from the stick holds nothing
+    assert not env.held() and env.success()
+    env._closedness = np.zeros(2)
+    assert env.success() and env.failure_reason() is None

@@ -5,7 +5,7 @@
 Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the copies sweeps keep
 in <results>/*/episodes/*/episodes.csv, each with the run's config.json beside it; a run found in both counts once.
 One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names the run's
-directory, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
+directory, with the config.SUCCESS_VERSIONS number where it is an older one, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
 no map; options: the config.LATER_FIELDS off their default; iterations: the run's training plus every earlier
 stage its train.init_from chain names, found in the cache or, when that is gone, as the run found here or the protocol
 stage whose training hash names it (mindmap.sweep.earlier_stage); `+?` where neither finds one): successes, then the
@@ -18,17 +18,20 @@ import sys
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
-from mindmap.config import TASK_VERSIONS, later_fields_set, load_config, stage_hash
+from mindmap.config import SUCCESS_VERSIONS, TASK_VERSIONS, later_fields_set, load_config, stage_hash
 from mindmap.evaluate import failure_counts, read_episodes_csv
 from mindmap.pipeline import stage_dir
 from mindmap.sweep import warm_start_iterations
 
 
 def task_version(cfg, directory: str) -> str:
-    """The task version whose eval hash ends `directory`'s name (runs made before a version bump keep theirs)."""
-    for version in range(TASK_VERSIONS.get(cfg.task.name, 1), 0, -1):
-        if directory.endswith(stage_hash(cfg, "eval", task_version=version)):
-            return str(version)
+    """The task version whose eval hash ends `directory`'s name (runs made before a version bump keep theirs),
+    with ", success N" when the run was counted under an older success rule (config.SUCCESS_VERSIONS)."""
+    current = SUCCESS_VERSIONS.get(cfg.task.name, 1)
+    for success in range(current, 0, -1):
+        for version in range(TASK_VERSIONS.get(cfg.task.name, 1), 0, -1):
+            if directory.endswith(stage_hash(cfg, "eval", task_version=version, success_version=success)):
+                return str(version) + ("" if success == current else f", success {success}")
     return "?"
 
 

@@ -4,7 +4,8 @@
     python tools/reproduce_paper_table.py --preset smoke          # runs both sweeps first, then prints
 
 With --from DIR it only reads DIR/paper/runs.csv and DIR/ablations/runs.csv (for a preset other
-than cpu: DIR/paper-<preset>/, as mindmap.sweep names them); whichever exist. Without --from it
+than cpu: DIR/paper-<preset>/, as mindmap.sweep names them), and, for cells neither has, DIR/paper-success1/
+(rows made under an older success rule: SUPERSEDED); whichever exist. Without --from it
 runs `mindmap.sweep paper` and `mindmap.sweep ablations` with --preset (other unknown options,
 e.g. --jobs 2 or --launcher slurm, are passed to both sweeps), then reads their runs.csv.
 """
@@ -44,6 +45,10 @@ NOT_RUNNABLE = {"groot_n1": "GR00T N1 (fine-tuned, ~2B parameters) has no offlin
                             "large for this machine: not runnable here, published numbers only."}
 HUMANOID_TASKS = ("drill_in_box", "stick_in_bin")
 CPU_PRESET = "cpu"  # the preset whose results live in results/<sweep>/ (mindmap.sweep.default_out_dir)
+# Rows counted under an older success rule, moved out of their sweep's directory: they fill only the cells
+# that no current run has, and the table's notes say so.
+SUPERSEDED = {"paper-success1": "upper bounds, counted before a humanoid success needed the object let go of "
+                                "(config.SUCCESS_VERSIONS 2)"}
 
 
 @dataclass(frozen=True)
@@ -75,9 +80,10 @@ def sweep_dir(root: Path, sweep: str, preset: str) -> Path:
 # ---------------------------------------------------------------- reading and merging rows
 
 def load_sweeps(root: Path, preset: str) -> dict[str, tuple[Path, list[dict]]]:
-    """{sweep: (csv path, rows)} for the paper and ablations sweeps; rows [] when the CSV is absent."""
+    """{sweep: (csv path, rows)} for the paper and ablations sweeps, then SUPERSEDED's; rows [] when the CSV
+    is absent."""
     loaded = {}
-    for sweep in ("paper", "ablations"):
+    for sweep in ("paper", "ablations", *SUPERSEDED):
         path = sweep_dir(root, sweep, preset) / "runs.csv"
         loaded[sweep] = (path, results.read_runs(path))
     return loaded
@@ -97,7 +103,8 @@ def rows_for(table: PaperTable, loaded: dict) -> tuple[list[dict], list[str]]:
         cells = sorted({(r["variant"], r["task"]) for r in extra})
         if cells:
             borrowed.append(f"cells taken from {path}: " + ", ".join(f"{v} × {results.task_title(t)}"
-                                                                       for v, t in cells))
+                                                                       for v, t in cells)
+                            + (f": {SUPERSEDED[sweep]}" if sweep in SUPERSEDED else ""))
         have |= set(cells)
     return merged, borrowed
 

@@ -107,7 +107,7 @@ class DrillInBoxEnv(Gr1TaskEnv):
         return None
 
     def held(self) -> bool:
-        return any(self.is_grasping(a, self.drill) for a in ("right", "left"))
+        return self.holding(self.drill)  # since config.SUCCESS_VERSIONS 2, a closed hand touching it counts
 
     def success(self) -> bool:
         return self._box_containing() == self.open_index and not self.held()

@@ -197,6 +197,13 @@ class Gr1TaskEnv(RobosuiteTaskEnv):
     def touching(self, arm: str, mj_obj) -> bool:
         return bool(self.rs.check_contact(self.hand_geom_names(arm), mj_obj))
 
+    def holding(self, mj_obj) -> bool:
+        """Either hand holds mj_obj: robosuite's grasp check, or the hand commanded closed (closedness >= 0.5)
+        and touching it. The grasp check alone misses part of the GR1 hands' holds (results/success_check)."""
+        closed = getattr(self, "_closedness", np.zeros(2))
+        return any(self.is_grasping(arm, mj_obj) or (closed[e] >= 0.5 and self.touching(arm, mj_obj))
+                   for e, arm in enumerate(ARMS))
+
 
 def fixed_box(name: str, half_size, rgba, friction=(1.0, 5e-3, 1e-4)):
     """A static (jointless) box; placed per episode through model.body_pos."""

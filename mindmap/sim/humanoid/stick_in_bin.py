@@ -78,7 +78,7 @@ class StickInBinEnv(Gr1TaskEnv):
         return bool(np.all(np.abs(d[:2]) < BIN_INNER) and self.stick_pos()[2] < BIN_TOP + 0.05)
 
     def held(self) -> bool:
-        return any(self.is_grasping(a, self.stick) for a in ("right", "left"))
+        return self.holding(self.stick)  # since config.SUCCESS_VERSIONS 2, a closed hand touching it counts
 
     def success(self) -> bool:
         return self.in_bin() and not self.held()

@@ -136,8 +136,8 @@ TASK_VERSIONS: dict[str, int] = {"drill_in_box": 2,    # 2: the drill is release
 
 # Bumped per task when its success rule changes: only evaluations are redone (demos, datasets and checkpoints
 # keep their hashes, since the experts' demos end with the hands open either way). Absent = version 1.
-SUCCESS_VERSIONS: dict[str, int] = {"drill_in_box": 2,  # 2: both hands must be commanded open, not only
-                                    "stick_in_bin": 2}  # robosuite's grasp check false (it misses GR1 holds)
+SUCCESS_VERSIONS: dict[str, int] = {"drill_in_box": 2,  # 2: a hand commanded closed and touching the object
+                                    "stick_in_bin": 2}  # holds it too (robosuite's grasp check misses GR1 holds)
 
 # Which config parts each cached stage depends on: a stage's hash changes only when these do.
 STAGE_DEPENDENCIES = {

@@ -5,8 +5,8 @@
 Reads <cache>/eval/*/episodes.csv (one row per episode, written by mindmap.evaluate) and the copies sweeps keep
 in <results>/*/episodes/*/episodes.csv, each with the run's config.json beside it; a run found in both counts once.
 One row per run (task, variant, seed, task version: config.TASK_VERSIONS' number whose hash names the run's
-directory, with the config.SUCCESS_VERSIONS number where it is an older one, `?` if none does; demos, map tokens: reconstruction.num_vertices, `-` for a policy that reads
-no map; options: the config.LATER_FIELDS off their default; iterations: the run's training plus every earlier
+directory, with the config.SUCCESS_VERSIONS number where it is an older one, `?` if none does; demos, map
+tokens: reconstruction.num_vertices, `-` for a policy that reads no map; options: the config.LATER_FIELDS off their default; iterations: the run's training plus every earlier
 stage its train.init_from chain names, found in the cache or, when that is gone, as the run found here or the protocol
 stage whose training hash names it (mindmap.sweep.earlier_stage); `+?` where neither finds one): successes, then the
 count of each failure reason any run reported.

@@ -253,21 +253,24 @@ def test_reproduce_paper_table_from_csvs(tmp_path, capsys):
     write_csv(tmp_path / "ablations" / "runs.csv", [
         ok("cube_stacking", "mindmap", 0, 4), ok("mug_in_drawer", "mindmap", 0, 10),
         ok("cube_stacking", "recon_only", 0, 3)])
-    write_csv(tmp_path / "paper-success1" / "runs.csv", [  # an older success rule: only where nothing else is
-        ok("drill_in_box", "mindmap", 0, 10), ok("stick_in_bin", "diffuser_actor", 0, 2)])
+    write_csv(tmp_path / "paper-success1" / "runs.csv", [  # an older success rule: only runs not yet remade
+        ok("drill_in_box", "mindmap", 0, 10), ok("stick_in_bin", "diffuser_actor", 0, 2),
+        ok("stick_in_bin", "mindmap", 1, 3)])
     out = tmp_path / "paper_comparison.md"
     assert tool.main(["--from", str(tmp_path), "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert out.read_text() == text
     table1, table2 = text.split("## Table 1")[1].split("## Table 2")
     # ours beside the published numbers
-    assert "| mindmap | 75 % [60-86] (humanoid 80 %) | 76 % (humanoid 80 %) | 50 % [24-76] | 47 % |" in table1
+    assert "| mindmap | 68 % (humanoid 65 %) | 76 % (humanoid 80 %) | 50 % [24-76] | 47 % |" in table1
     assert "| GR00T N1 | not runnable here | – (humanoid 54 %) | n/a | – |" in table1
     assert "no offline weights" in table1 and "~2B" in table1
     assert "diffuser_actor × Mug in Drawer (1 failed)" in table1 and "privileged_camera (all tasks)" in table1
-    assert "paper-success1/runs.csv: diffuser_actor × Stick in Bin: upper bounds, counted before" in table1
+    assert ("paper-success1/runs.csv: diffuser_actor × Stick in Bin (seeds 0), mindmap × Stick in Bin (seeds 1): "
+            "upper bounds, counted before") in table1
     assert "| 70 % [40-89] | 78 % |" in table1  # drill: the current 7/10, not the superseded 10/10
-    assert "| – | 21 % | 20 % [6-51] | 14 % |" in table1  # stick: the superseded DA cell fills the gap
+    assert "| 60 % ± 42 [39-78] | 82 % |" in table1  # stick: seed 0's 9/10 and the superseded seed 1's 3/10
+    assert "| – | 21 % | 20 % [6-51] | 14 % |" in table1  # stick: the superseded DA run fills the gap
     assert "| mindmap (baseline) | 70 % [" in table2 and "| 40 % [17-69] | 47 % |" in table2
     assert "| reconstruction only | 30 % [11-60] (1/2 tasks) | 63 % |" in table2
     assert "| 31 % |" in table2 and "| 98 % |" in table2 and "no_vfm (all tasks)" in table2

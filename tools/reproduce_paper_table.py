@@ -4,8 +4,8 @@
     python tools/reproduce_paper_table.py --preset smoke          # runs both sweeps first, then prints
 
 With --from DIR it only reads DIR/paper/runs.csv and DIR/ablations/runs.csv (for a preset other
-than cpu: DIR/paper-<preset>/, as mindmap.sweep names them), and, for cells neither has, DIR/paper-success1/
-(rows made under an older success rule: SUPERSEDED); whichever exist. Without --from it
+than cpu: DIR/paper-<preset>/, as mindmap.sweep names them), and, for the seeds of a cell neither
+has, DIR/paper-success1/ (rows made under an older success rule: SUPERSEDED); whichever exist. Without --from it
 runs `mindmap.sweep paper` and `mindmap.sweep ablations` with --preset (other unknown options,
 e.g. --jobs 2 or --launcher slurm, are passed to both sweeps), then reads their runs.csv.
 """
@@ -90,22 +90,26 @@ def load_sweeps(root: Path, preset: str) -> dict[str, tuple[Path, list[dict]]]:
 
 
 def rows_for(table: PaperTable, loaded: dict) -> tuple[list[dict], list[str]]:
-    """The table's own sweep rows, plus other sweeps' rows for (variant, task) cells it lacks; and notes."""
+    """The table's own sweep rows, plus other sweeps' rows for (variant, task) cells it lacks (SUPERSEDED rows:
+    for the (variant, task, seed) runs it lacks, since they stand in for seeds not yet remade); and notes."""
     own_path, own = loaded[table.sweep]
-    have = {(r["variant"], r["task"]) for r in own}
     merged, borrowed = list(own), []
     for sweep, (path, rows) in loaded.items():
         if sweep == table.sweep:
             continue
-        extra = [r for r in rows if (r["variant"], r["task"]) not in have
+        fields = ("variant", "task", "seed") if sweep in SUPERSEDED else ("variant", "task")
+        have = {tuple(r[f] for f in fields) for r in merged}
+        extra = [r for r in rows if tuple(r[f] for f in fields) not in have
                  and r["task"] in table.tasks and r["variant"] in dict(table.rows)]
         merged += extra
-        cells = sorted({(r["variant"], r["task"]) for r in extra})
-        if cells:
-            borrowed.append(f"cells taken from {path}: " + ", ".join(f"{v} × {results.task_title(t)}"
-                                                                       for v, t in cells)
-                            + (f": {SUPERSEDED[sweep]}" if sweep in SUPERSEDED else ""))
-        have |= set(cells)
+        seeds = {}  # (variant, task) -> the seeds taken (per-seed borrowing only)
+        for r in extra:
+            seeds.setdefault((r["variant"], r["task"]), set()).add(r["seed"])
+        if seeds:
+            borrowed.append(f"{'runs' if sweep in SUPERSEDED else 'cells'} taken from {path}: " + ", ".join(
+                f"{v} × {results.task_title(t)}" + (f" (seeds {' '.join(map(str, sorted(seeds[v, t])))})"
+                                                     if sweep in SUPERSEDED else "") for v, t in sorted(seeds))
+                + (f": {SUPERSEDED[sweep]}" if sweep in SUPERSEDED else ""))
     return merged, borrowed
 
 

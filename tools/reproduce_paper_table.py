@@ -45,8 +45,8 @@ NOT_RUNNABLE = {"groot_n1": "GR00T N1 (fine-tuned, ~2B parameters) has no offlin
                             "large for this machine: not runnable here, published numbers only."}
 HUMANOID_TASKS = ("drill_in_box", "stick_in_bin")
 CPU_PRESET = "cpu"  # the preset whose results live in results/<sweep>/ (mindmap.sweep.default_out_dir)
-# Rows counted under an older success rule, moved out of their sweep's directory: they fill only the cells
-# that no current run has, and the table's notes say so.
+# Rows counted under an older success rule, moved out of their sweep's directory: they stand in only for the
+# (variant, task, seed) runs not yet remade, and the table's notes list them.
 SUPERSEDED = {"paper-success1": "upper bounds, counted before a humanoid success needed the object let go of "
                                 "(config.SUCCESS_VERSIONS 2)"}
 

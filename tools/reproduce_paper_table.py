@@ -102,14 +102,16 @@ def rows_for(table: PaperTable, loaded: dict) -> tuple[list[dict], list[str]]:
         extra = [r for r in rows if tuple(r[f] for f in fields) not in have
                  and r["task"] in table.tasks and r["variant"] in dict(table.rows)]
         merged += extra
-        seeds = {}  # (variant, task) -> the seeds taken (per-seed borrowing only)
+        seeds = {}  # (variant, task) -> the seeds taken
         for r in extra:
             seeds.setdefault((r["variant"], r["task"]), set()).add(r["seed"])
-        if seeds:
-            borrowed.append(f"{'runs' if sweep in SUPERSEDED else 'cells'} taken from {path}: " + ", ".join(
-                f"{v} × {results.task_title(t)}" + (f" (seeds {' '.join(map(str, sorted(seeds[v, t])))})"
-                                                     if sweep in SUPERSEDED else "") for v, t in sorted(seeds))
-                + (f": {SUPERSEDED[sweep]}" if sweep in SUPERSEDED else ""))
+        if sweep in SUPERSEDED and seeds:
+            runs = [f"{v} × {results.task_title(t)} (seeds {' '.join(map(str, sorted(s)))})"
+                    for (v, t), s in sorted(seeds.items())]
+            borrowed.append(f"runs taken from {path}: {', '.join(runs)}: {SUPERSEDED[sweep]}")
+        elif seeds:
+            borrowed.append(f"cells taken from {path}: " + ", ".join(f"{v} × {results.task_title(t)}"
+                                                                       for v, t in sorted(seeds)))
     return merged, borrowed
 
 

@@ -30,8 +30,7 @@ class TaskConfig:
     max_steps: int = 500              # expert episode cap in control steps
     keypose_timeout: int = 40         # control steps before a keypose counts as reached anyway
     # humanoid side grasps (drill_in_box, stick_in_bin): the expert's pick slides this much further in along the
-    # palm normal, metres. drill_in_box's grasp fails 8 of 8 seeds 2 cm short and none 5 cm deeper, and the
-    # policies close 1.4-2.1 cm short (results/grasp_tolerance/drill_in_box-palm_normal.md)
+    # palm normal, metres (drill_in_box's default is in TASK_DEFAULTS)
     grasp_depth: float = 0.0
 
 
@@ -134,6 +133,12 @@ TASK_VERSIONS: dict[str, int] = {"drill_in_box": 2,    # 2: the drill is release
                                   "cube_stacking": 2,  # 2: a cube is released 12 mm above the stack
                                   "stick_in_bin": 2}   # 2: the pick aims 2.5 cm behind the stick's axis
 
+# Per task, TaskConfig values other than the dataclass defaults (which saved configs without the field load with).
+# drill_in_box: its v2 expert grasp fails 8 of 8 seeds 2 cm short of it and the policies close 1.4-2.1 cm short;
+# 2.5 cm deeper it holds from 2 cm short to 2 cm deeper (results/grasp_tolerance/drill_in_box-*palm_normal.md).
+# Table 1's drill rows use it since session 26 (results/ANALYSIS.md); `--set task.grasp_depth=0` is the v2 grasp.
+TASK_DEFAULTS: dict[str, dict] = {"drill_in_box": {"grasp_depth": 0.025}}
+
 # Bumped per task when its success rule changes: only evaluations are redone (demos, datasets and checkpoints
 # keep their hashes, since the experts' demos end with the hands open either way). Absent = version 1.
 SUCCESS_VERSIONS: dict[str, int] = {"drill_in_box": 2,  # 2: a hand commanded closed and touching the object
@@ -154,6 +159,11 @@ STAGE_DEPENDENCIES = {
 # hashes as before the field existed, so caches and runs.csv rows stay valid (add new fields here).
 LATER_FIELDS = {"model.external_without_robot": False, "reconstruction.keep_decision_frames": False,
                 "model.external_grid_scale": 1, "features.append_colour": False, "task.grasp_depth": 0.0}
+
+
+def task_config(name: str) -> TaskConfig:
+    """The TaskConfig of task `name`: the dataclass defaults, then its TASK_DEFAULTS."""
+    return replace(TaskConfig(name=name), **TASK_DEFAULTS.get(name, {}))
 
 
 def later_fields_set(cfg: ExperimentConfig) -> list[str]:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from mindmap.config import ConfigError, ExperimentConfig, apply_overrides
+from mindmap.config import ConfigError, ExperimentConfig, apply_overrides, task_config
 from mindmap.registry import PRESETS, VARIANTS
 
 
@@ -121,7 +121,7 @@ def build_config(task: str = "cube_stacking", variant: str = "mindmap", seed: in
     import mindmap.sim  # noqa: F401  registers the tasks
     spec = TASKS.get(task)
     cfg = ExperimentConfig(seed=seed, variant=variant, preset=preset)
-    cfg = replace(cfg, task=replace(cfg.task, name=task))
+    cfg = replace(cfg, task=task_config(task))
     cfg = PRESETS.get(preset)(cfg)
     cfg = VARIANTS.get(variant)(cfg)
     cfg = apply_overrides(cfg, list(overrides))

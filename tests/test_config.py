@@ -110,3 +110,17 @@ def test_a_later_field_at_its_default_leaves_every_stage_hash_as_before():
         for stage, parts in STAGE_DEPENDENCIES.items():
             depends = any(p == key or p == section for p in parts)
             assert (stage_hash(changed, stage) != stage_hash(cfg, stage)) == depends, (key, stage)
+
+
+def test_task_defaults_set_a_tasks_own_values_and_hash_as_the_same_override():
+    """drill_in_box's deeper grasp is its default: the same config (and cache) as `--set task.grasp_depth=0.025`
+    was before, and `--set task.grasp_depth=0` is the v2 grasp again; other tasks keep the dataclass default."""
+    from mindmap.config import TASK_DEFAULTS, TaskConfig, task_config
+    assert task_config("drill_in_box").grasp_depth == TASK_DEFAULTS["drill_in_box"]["grasp_depth"] == 0.025
+    assert task_config("stick_in_bin") == TaskConfig(name="stick_in_bin")
+    drill = build_config("drill_in_box", "mindmap", seed=1, preset="cpu")
+    explicit = build_config("drill_in_box", "mindmap", seed=1, preset="cpu", overrides=["task.grasp_depth=0.025"])
+    v2 = build_config("drill_in_box", "mindmap", seed=1, preset="cpu", overrides=["task.grasp_depth=0"])
+    assert drill == explicit and v2.task.grasp_depth == 0.0
+    assert stage_hash(drill, "demos") == stage_hash(explicit, "demos") != stage_hash(v2, "demos")
+    assert build_config("stick_in_bin", preset="cpu").task.grasp_depth == 0.0

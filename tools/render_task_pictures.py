@@ -18,12 +18,12 @@ def render_pictures(task: str, size: int = 256, seed: int = 0, out_dir: str | Pa
     matplotlib.use("Agg")
     import matplotlib.image as mpimg
 
-    from mindmap.config import TaskConfig
+    from mindmap.config import task_config
     from mindmap.sim import get_task
     from mindmap.sim.executor import execute_keypose
 
     spec = get_task(task)
-    cfg = replace(TaskConfig(name=task), image_size=size)
+    cfg = replace(task_config(task), image_size=size)
     env = spec.make_env(cfg)
     try:
         env.reset(seed)

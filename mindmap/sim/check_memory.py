@@ -27,12 +27,12 @@ def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=(
 
     from tqdm import tqdm
 
-    from mindmap.config import TaskConfig
+    from mindmap.config import task_config
     from mindmap.sim import get_task
     from mindmap.sim.executor import run_expert_episode
 
     spec = get_task(task)
-    cfg = replace(TaskConfig(name=task), image_size=image_size)
+    cfg = replace(task_config(task), image_size=image_size)
     env = spec.make_env(cfg)
     rows = []
     try:
@@ -81,12 +81,12 @@ def expert_success(task: str, episodes: int = 100, seed_offset: int = 0,
 
     from tqdm import tqdm
 
-    from mindmap.config import TaskConfig
+    from mindmap.config import task_config
     from mindmap.sim import get_task
     from mindmap.sim.executor import run_expert_episode
 
     spec = get_task(task)
-    cfg = TaskConfig(name=task)
+    cfg = task_config(task)
     env = spec.make_env(cfg)
     reasons, steps = Counter(), []
     try:
@@ -97,7 +97,7 @@ def expert_success(task: str, episodes: int = 100, seed_offset: int = 0,
             steps.append(rec.steps)
     finally:
         env.close()
-    summary = {"task": task, "episodes": episodes, "seed_offset": seed_offset,
+    summary = {"task": task, "grasp_depth": cfg.grasp_depth, "episodes": episodes, "seed_offset": seed_offset,
                "success": reasons["success"] / max(1, episodes), "outcomes": dict(reasons),
                "mean_steps": sum(steps) / max(1, len(steps)), "max_steps": max(steps, default=0)}
     out = Path(out_dir)

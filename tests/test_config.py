@@ -123,4 +123,5 @@ def test_task_defaults_set_a_tasks_own_values_and_hash_as_the_same_override():
     v2 = build_config("drill_in_box", "mindmap", seed=1, preset="cpu", overrides=["task.grasp_depth=0"])
     assert drill == explicit and v2.task.grasp_depth == 0.0
     assert stage_hash(drill, "demos") == stage_hash(explicit, "demos") != stage_hash(v2, "demos")
+    assert stage_hash(drill, "demos") == "503309f06a07"  # Table 1's drill demos (results/paper): a change orphans them
     assert build_config("stick_in_bin", preset="cpu").task.grasp_depth == 0.0

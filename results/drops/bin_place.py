@@ -7,12 +7,12 @@ so bins on one side span ~38 cm of arc, against an inner half width of 14 cm.
 
     .venv/bin/python results/drops/bin_place.py results/paper/episodes/stick_in_bin-*/episodes.csv
 """
-import csv
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from mindmap.evaluate import read_episodes_csv
 from mindmap.sim.humanoid.stick_in_bin import draw_bin_place
 
 BUCKETS = ((60, 70), (70, 80), (80, 90), (90, 100))  # |azimuth| of the bin centre, degrees
@@ -22,15 +22,13 @@ def main(paths: list[str]) -> int:
     print("| run | " + " | ".join(f"bin at {a}-{b} deg" for a, b in BUCKETS) + " | all |")
     print("|---" * (len(BUCKETS) + 2) + "|")
     for path in paths:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
         hits, counts = np.zeros(len(BUCKETS), int), np.zeros(len(BUCKETS), int)
-        for row in rows:
-            centre, _ = draw_bin_place(np.random.default_rng(int(row["seed"])))
+        for episode in read_episodes_csv(Path(path)):
+            centre, _ = draw_bin_place(np.random.default_rng(episode.seed))
             azimuth = abs(np.degrees(np.arctan2(centre[1], centre[0])))
             k = min(int((azimuth - BUCKETS[0][0]) // 10), len(BUCKETS) - 1)
             counts[k] += 1
-            hits[k] += row["success"] == "True"
+            hits[k] += episode.success
         cells = [f"{h}/{c}" for h, c in zip(hits, counts)]
         print(f"| `{Path(path).parent.name}` | " + " | ".join(cells) + f" | {hits.sum()}/{counts.sum()} |")
     return 0

@@ -15,31 +15,41 @@ from mindmap.evaluate import read_episodes_csv
 from mindmap.sim import get_task
 
 PLACES = ("front (62 deg)", "back (100 deg)")  # the open box's place; box indices 0, 2 front and 1, 3 back
+BOXES = ("left front", "left back", "right front", "right back")  # env.open_index order; its side picks the hand
 
 
-def open_box_places(seeds: set[int]) -> dict[int, int]:
-    """Episode seed -> 0 where the open box is a front box, 1 where it is a back one."""
+def open_box_indices(seeds: set[int]) -> dict[int, int]:
+    """Episode seed -> the open box's index (0-3, BOXES' order), as evaluation's reset draws it."""
     env = get_task("drill_in_box").make_env(task_config("drill_in_box"))
-    places = {}
+    indices = {}
     for seed in sorted(seeds):
         env.reset(seed)
-        places[seed] = env.open_index % 2
-    return places
+        indices[seed] = env.open_index
+    return indices
 
 
 def main(paths: list[str]) -> int:
     runs = {path: read_episodes_csv(Path(path)) for path in paths}
-    places = open_box_places({episode.seed for episodes in runs.values() for episode in episodes})
+    boxes = open_box_indices({episode.seed for episodes in runs.values() for episode in episodes})
     print("| run | " + " | ".join(f"open box {p}: success / wrong box / episodes" for p in PLACES) + " | all |")
     print("|---" * (len(PLACES) + 2) + "|")
     for path, episodes in runs.items():
         cells = []
         for place in range(len(PLACES)):
-            here = [e for e in episodes if places[e.seed] == place]
+            here = [e for e in episodes if boxes[e.seed] % 2 == place]
             wrong = sum(e.failure_reason == "wrong_target" for e in here)
             cells.append(f"{sum(e.success for e in here)} / {wrong} / {len(here)}")
         total = sum(e.success for e in episodes)
         print(f"| `{Path(path).parent.name}` | " + " | ".join(cells) + f" | {total}/{len(episodes)} |")
+    # the open box's side is the hand the expert grasps with: a failed grasp by box says which hand and place
+    print("\n| run | " + " | ".join(f"not picked, open box {b}" for b in BOXES) + " |")
+    print("|---" * (len(BOXES) + 1) + "|")
+    for path, episodes in runs.items():
+        cells = []
+        for box in range(len(BOXES)):
+            here = [e for e in episodes if boxes[e.seed] == box]
+            cells.append(f"{sum(e.failure_reason == 'not_picked' for e in here)} / {len(here)}")
+        print(f"| `{Path(path).parent.name}` | " + " | ".join(cells) + " |")
     return 0
 
 

@@ -665,3 +665,35 @@ def test_rollout_strip_projects_world_points_with_opencv_axes(tmp_path):
     assert widths[1] > widths[0]  # --columns draws more of the episode
     assert tool.main(["--checkpoint", str(tmp_path), "--out", str(tmp_path / "x.png"), "--columns", "0"]) == 2
     assert not (tmp_path / "x.png").exists()
+
+
+# ---------------------------------------------------------------- tools/demo_manifest.py
+
+def test_demo_manifest_finds_the_demo_that_differs(tmp_path, capsys):
+    import json
+
+    from mindmap.data.demo_file import episode_filename, write_episode
+    from test_demo_file import _episode
+    tool = load_tool("demo_manifest")
+    for name, bump in (("a", 0.0), ("b", 1e-6)):
+        for seed in (0, 1):
+            ep = _episode(seed=seed)
+            if seed == 1:
+                ep.ego.depth[2, 0, 0] += bump  # one pixel of one frame: the image hash sees it, not the state
+            write_episode(tmp_path / name / episode_filename(seed), ep)
+    (tmp_path / "b" / "skipped.json").write_text(json.dumps({"2": "stick dropped"}))
+    for name in ("a", "b"):
+        assert tool.main(["write", "--demos", str(tmp_path / name), "--out", str(tmp_path / f"{name}.csv")]) == 0
+    rows = tool.read_manifest(tmp_path / "b.csv")
+    assert rows[0]["frames"] == "5" and rows[0]["keyposes"] == "3" and rows[0]["last_step"] == "8"
+    assert rows[2]["status"] == "skipped" and rows[2]["reason"] == "stick dropped"
+    capsys.readouterr()
+    assert tool.main(["compare", str(tmp_path / "a.csv"), str(tmp_path / "a.csv")]) == 0
+    assert tool.main(["compare", str(tmp_path / "a.csv"), str(tmp_path / "b.csv")]) == 1
+    lines = capsys.readouterr().out.splitlines()[-2:]
+    assert lines[0].startswith("seed 1: image_sha ") and "state_sha" not in lines[0], lines
+    assert lines[1] == "seed 2: only in new"
+    # bad input: exit 2, nothing written
+    assert tool.main(["write", "--demos", str(tmp_path / "none"), "--out", str(tmp_path / "c.csv")]) == 2
+    assert tool.main(["compare", str(tmp_path / "a.csv"), str(tmp_path / "b" / "skipped.json")]) == 2
+    assert not (tmp_path / "c.csv").exists()

@@ -1,0 +1,122 @@
+"""Per-demo manifest of a demo directory, and a diff of two manifests (which demos differ across machines).
+
+    python tools/demo_manifest.py write --demos runs/demos/stick_in_bin-056e01a367bc \
+        --out results/demo_manifests/stick_in_bin-056e01a367bc.csv
+    python tools/demo_manifest.py compare OLD.csv NEW.csv
+
+One CSV row per tried seed: a written demo (status "demo") with its frame, keypose and control-step counts
+and two content hashes, or a seed whose expert failed (status "skipped", with the reason from skipped.json).
+state_sha hashes the robot state and keypose arrays, image_sha the camera arrays (rgb, depth, masks, poses of
+every camera); both are the first 16 hex digits of a sha256 over the raw array bytes, so they do not depend
+on HDF5 compression or file timestamps. `compare` exits 0 when the manifests match, 1 when they differ.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import io
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mindmap.atomic import atomic_write_text
+from mindmap.data.demo_file import CAMERA_FIELDS, list_episodes, read_episode
+
+COLUMNS = ("seed", "status", "frames", "keyposes", "last_step", "state_sha", "image_sha", "reason")
+STATE_FIELDS = ("eef_pos", "eef_quat", "closedness", "head_yaw", "step",
+                "kp_pos", "kp_quat", "kp_closedness", "kp_head_yaw", "reached_frame")
+
+
+def _sha(arrays) -> str:
+    digest = hashlib.sha256()
+    for array in arrays:
+        array = np.ascontiguousarray(array)
+        digest.update(f"{array.dtype}{array.shape}".encode())  # shape and dtype count, not only the bytes
+        digest.update(array.tobytes())
+    return digest.hexdigest()[:16]
+
+
+def demo_row(path: Path) -> dict:
+    ep = read_episode(path)
+    cameras = [c for c in (ep.ego, ep.external) if c is not None]
+    return {"seed": ep.seed, "status": "demo", "frames": ep.num_frames, "keyposes": ep.num_keyposes,
+            "last_step": int(ep.step[-1]), "state_sha": _sha(getattr(ep, f) for f in STATE_FIELDS),
+            "image_sha": _sha(getattr(c, f) for c in cameras for f in CAMERA_FIELDS), "reason": ""}
+
+
+def manifest_rows(demos: Path) -> list[dict]:
+    """One row per demo file and per skipped seed of `demos`, sorted by seed."""
+    paths = list_episodes(demos)
+    if not paths:
+        raise ValueError(f"{demos}: no episode_*.h5 files (expected a demo directory from mindmap.demos)")
+    rows = [demo_row(p) for p in paths]
+    skipped_path = demos / "skipped.json"
+    skipped = json.loads(skipped_path.read_text()) if skipped_path.exists() else {}
+    rows += [{"seed": int(s), "status": "skipped", "frames": "", "keyposes": "", "last_step": "",
+              "state_sha": "", "image_sha": "", "reason": reason} for s, reason in skipped.items()]
+    return sorted(rows, key=lambda r: int(r["seed"]))
+
+
+def write_manifest(demos: Path, out: Path) -> list[dict]:
+    rows = manifest_rows(demos)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, buffer.getvalue())
+    return rows
+
+
+def read_manifest(path: Path) -> dict[int, dict]:
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows or set(COLUMNS) - set(rows[0]):
+        raise ValueError(f"{path}: not a demo manifest (expected columns {', '.join(COLUMNS)})")
+    return {int(r["seed"]): r for r in rows}
+
+
+def differences(old: dict[int, dict], new: dict[int, dict]) -> list[str]:
+    """One line per seed whose row differs: the columns that changed, old -> new."""
+    lines = []
+    for seed in sorted(old.keys() | new.keys()):
+        if seed not in old or seed not in new:
+            lines.append(f"seed {seed}: only in {'new' if seed in new else 'old'}")
+            continue
+        changed = [f"{c} {old[seed][c] or '-'} -> {new[seed][c] or '-'}" for c in COLUMNS[1:]
+                   if old[seed][c] != new[seed][c]]
+        if changed:
+            lines.append(f"seed {seed}: " + "; ".join(changed))
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    write = sub.add_parser("write", help="manifest of one demo directory")
+    write.add_argument("--demos", type=Path, required=True)
+    write.add_argument("--out", type=Path, required=True)
+    compare = sub.add_parser("compare", help="seeds whose rows differ between two manifests")
+    compare.add_argument("old", type=Path)
+    compare.add_argument("new", type=Path)
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "write":
+            rows = write_manifest(args.demos, args.out)
+            demos = sum(r["status"] == "demo" for r in rows)
+            print(f"{args.out}: {demos} demos, {len(rows) - demos} skipped seeds, "
+                  f"{sum(int(r['frames']) for r in rows if r['status'] == 'demo')} frames")
+            return 0
+        lines = differences(read_manifest(args.old), read_manifest(args.new))
+    except (OSError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print("\n".join(lines) if lines else "identical")
+    return 1 if lines else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -219,6 +219,7 @@ def reuse_published(todo: list[ExperimentConfig], out: Path, cache: Path) -> lis
 def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespace,
             earlier: dict[str, tuple[str, ...]]) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
+    from mindmap.data.demo_manifest import archive_manifest
     from mindmap.launchers import make_launcher
     pipeline.loaded_commit()  # rows this process writes (failed runs included) carry the tree as it starts
     try:
@@ -246,6 +247,7 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
             row = outcome
             # before the row is written, so a kill never leaves a row without its episodes
             pipeline.archive_episodes(cfg, args.cache, out / "episodes")
+            archive_manifest(pipeline.stage_dir(cfg, args.cache, "demos"), out / "demo_manifests")
         results.append_run(csv_path, row)
         elapsed = time.time() - start
         print(f"[{index}/{len(todo)}] {cfg.task.name} {cfg.variant} seed={cfg.seed}: {row['status']} "

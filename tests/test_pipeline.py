@@ -66,6 +66,9 @@ def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
     assert archived == sorted(p.name for p in (cache / "eval").iterdir() if p.is_dir())
     assert all((out / "episodes" / name / "episodes.csv").read_bytes() == (cache / "eval" / name / "episodes.csv").read_bytes()
                for name in archived)
+    demos = next((cache / "demos").iterdir())  # and the demo set's per-demo manifest
+    manifest = (out / "demo_manifests" / f"{demos.name}.csv").read_text().splitlines()
+    assert manifest[0].startswith("seed,status,frames") and len(manifest) == 1 + len(list(demos.glob("*.h5")))
     ckpt = next((cache / "train").iterdir())
     for name in ("best.pt", "last.pt", "config.json"):
         assert (ckpt / name).is_file()

@@ -667,14 +667,14 @@ def test_rollout_strip_projects_world_points_with_opencv_axes(tmp_path):
     assert not (tmp_path / "x.png").exists()
 
 
-# ---------------------------------------------------------------- tools/demo_manifest.py
+# ---------------------------------------------------------------- mindmap/data/demo_manifest.py
 
 def test_demo_manifest_finds_the_demo_that_differs(tmp_path, capsys):
     import json
 
+    from mindmap.data import demo_manifest as tool
     from mindmap.data.demo_file import episode_filename, write_episode
     from test_demo_file import _episode
-    tool = load_tool("demo_manifest")
     for name, bump in (("a", 0.0), ("b", 1e-6)):
         for seed in (0, 1):
             ep = _episode(seed=seed)

@@ -1,8 +1,10 @@
 """Per-demo manifest of a demo directory, and a diff of two manifests (which demos differ across machines).
 
-    python tools/demo_manifest.py write --demos runs/demos/stick_in_bin-056e01a367bc \
-        --out results/demo_manifests/stick_in_bin-056e01a367bc.csv
-    python tools/demo_manifest.py compare OLD.csv NEW.csv
+    python -m mindmap.data.demo_manifest write --demos runs/demos/stick_in_bin-056e01a367bc \
+        --out results/paper/demo_manifests/stick_in_bin-056e01a367bc.csv
+    python -m mindmap.data.demo_manifest compare OLD.csv NEW.csv
+
+A sweep writes one for each demo set its runs used, results/<sweep>/demo_manifests/<demo dir>.csv.
 
 One CSV row per tried seed: a written demo (status "demo") with its frame, keypose and control-step counts
 and two content hashes, or a seed whose expert failed (status "skipped", with the reason from skipped.json).
@@ -69,6 +71,14 @@ def write_manifest(demos: Path, out: Path) -> list[dict]:
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, buffer.getvalue())
     return rows
+
+
+def archive_manifest(demos: Path, dest: Path) -> Path:
+    """dest/<demo dir name>.csv, written from `demos` unless already there (a demo set never changes once DONE)."""
+    out = Path(dest) / f"{Path(demos).name}.csv"
+    if not out.exists():
+        write_manifest(Path(demos), out)
+    return out
 
 
 def read_manifest(path: Path) -> dict[int, dict]:

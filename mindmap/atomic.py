@@ -3,6 +3,7 @@ either the old complete file or the new one, never a half-written one (stdlib on
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import os
 import uuid
@@ -29,6 +30,15 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_csv(path: str | Path, fieldnames, rows) -> None:
+    """Write dict `rows` under a `fieldnames` header to `path` atomically, with \\n line ends on every platform."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=fieldnames, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())
 
 
 def save_figure(fig, path: str | Path, dpi: float | None = None) -> Path:

@@ -20,7 +20,8 @@ from mindmap.config import ExperimentConfig
 MAX_ATTEMPT_FACTOR = 3   # give up after 3 * num + 10 seeds: an expert that fails that often is broken
 
 
-def _load_skipped(out_dir: Path) -> dict[str, str]:
+def load_skipped(out_dir: Path) -> dict[str, str]:
+    """{seed as a string: why its expert failed} from out_dir/skipped.json; {} when no seed was skipped."""
     path = out_dir / "skipped.json"
     return json.loads(path.read_text()) if path.exists() else {}
 
@@ -79,7 +80,7 @@ def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None =
     workers = workers or default_workers()  # a bad setting fails before anything is written
     out_dir.mkdir(parents=True, exist_ok=True)
     num = cfg.task.num_demos if num is None else int(num)
-    skipped = _load_skipped(out_dir)
+    skipped = load_skipped(out_dir)
     first = cfg.task.demo_seed_offset
     seeds = [s for s in range(first, first + MAX_ATTEMPT_FACTOR * num + 10) if str(s) not in skipped]
     done: list[Path] = []

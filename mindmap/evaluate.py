@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -21,7 +20,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from mindmap.atomic import atomic_write_text
+from mindmap.atomic import atomic_write_csv
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, apply_overrides, load_config
 from mindmap.sim import get_task
@@ -224,11 +223,7 @@ FIELDS = list(EpisodeResult.__annotations__)
 
 
 def write_episodes_csv(results: list[EpisodeResult], path: Path) -> None:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=FIELDS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(asdict(r) for r in results)
-    atomic_write_text(path, buffer.getvalue())
+    atomic_write_csv(path, FIELDS, (asdict(r) for r in results))
 
 
 def failure_counts(results: list[EpisodeResult]) -> dict[str, int]:

@@ -17,15 +17,14 @@ from __future__ import annotations
 import argparse
 import csv
 import hashlib
-import io
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from mindmap.atomic import atomic_write_text
+from mindmap.atomic import atomic_write_csv
 from mindmap.data.demo_file import CAMERA_FIELDS, list_episodes, read_episode
+from mindmap.demos import load_skipped
 
 COLUMNS = ("seed", "status", "frames", "keyposes", "last_step", "state_sha", "image_sha", "reason")
 STATE_FIELDS = ("eef_pos", "eef_quat", "closedness", "head_yaw", "step",
@@ -55,21 +54,15 @@ def manifest_rows(demos: Path) -> list[dict]:
     if not paths:
         raise ValueError(f"{demos}: no episode_*.h5 files (expected a demo directory from mindmap.demos)")
     rows = [demo_row(p) for p in paths]
-    skipped_path = demos / "skipped.json"
-    skipped = json.loads(skipped_path.read_text()) if skipped_path.exists() else {}
     rows += [{"seed": int(s), "status": "skipped", "frames": "", "keyposes": "", "last_step": "",
-              "state_sha": "", "image_sha": "", "reason": reason} for s, reason in skipped.items()]
+              "state_sha": "", "image_sha": "", "reason": reason} for s, reason in load_skipped(demos).items()]
     return sorted(rows, key=lambda r: int(r["seed"]))
 
 
 def write_manifest(demos: Path, out: Path) -> list[dict]:
     rows = manifest_rows(demos)
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
     out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out, buffer.getvalue())
+    atomic_write_csv(out, COLUMNS, rows)
     return rows
 
 

@@ -671,6 +671,7 @@ def test_rollout_strip_projects_world_points_with_opencv_axes(tmp_path):
 
 def test_demo_manifest_finds_the_demo_that_differs(tmp_path, capsys):
     import json
+    import shutil
 
     from mindmap.data import demo_manifest as tool
     from mindmap.data.demo_file import episode_filename, write_episode
@@ -693,6 +694,13 @@ def test_demo_manifest_finds_the_demo_that_differs(tmp_path, capsys):
     lines = capsys.readouterr().out.splitlines()[-2:]
     assert lines[0].startswith("seed 1: image_sha ") and "state_sha" not in lines[0], lines
     assert lines[1] == "seed 2: only in new"
+    # a sweep archives each build of a demo set once: the same build again adds nothing, another one its own file
+    first = tool.archive_manifest(tmp_path / "a", tmp_path / "archive")
+    assert first.name == "a.csv" and tool.archive_manifest(tmp_path / "a", tmp_path / "archive") == first
+    shutil.copytree(tmp_path / "b", tmp_path / "other" / "a")  # b's demos under a's name: another build of "a"
+    second = tool.archive_manifest(tmp_path / "other" / "a", tmp_path / "archive")
+    assert second.name == f"a-{tool.build_digest(tool.read_manifest(second).values())}.csv" and first.exists()
+    assert sorted(p.name for p in (tmp_path / "archive").iterdir()) == sorted([first.name, second.name])
     # bad input: exit 2, nothing written
     assert tool.main(["write", "--demos", str(tmp_path / "none"), "--out", str(tmp_path / "c.csv")]) == 2
     assert tool.main(["compare", str(tmp_path / "a.csv"), str(tmp_path / "b" / "skipped.json")]) == 2

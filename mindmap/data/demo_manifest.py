@@ -4,7 +4,8 @@
         --out results/paper/demo_manifests/stick_in_bin-056e01a367bc.csv
     python -m mindmap.data.demo_manifest compare OLD.csv NEW.csv
 
-A sweep writes one for each demo set its runs used, results/<sweep>/demo_manifests/<demo dir>.csv.
+A sweep writes one for each demo set its runs used, results/<sweep>/demo_manifests/<demo dir>.csv, and
+<demo dir>-<build digest>.csv beside it for another build of that set that differs (another machine's).
 
 One CSV row per tried seed: a written demo (status "demo") with its frame, keypose and control-step counts
 and two content hashes, or a seed whose expert failed (status "skipped", with the reason from skipped.json).
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import hashlib
 import sys
 from pathlib import Path
@@ -66,11 +68,27 @@ def write_manifest(demos: Path, out: Path) -> list[dict]:
     return rows
 
 
+def build_digest(rows) -> str:
+    """8 hex digits over every row's seed, status and hashes: two builds of a demo set share it only if all match."""
+    text = "\n".join(f"{r['seed']},{r['status']},{r['state_sha']},{r['image_sha']}" for r in rows)
+    return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
+@functools.lru_cache(maxsize=16)
+def _rows_once(demos: str) -> tuple[dict, ...]:
+    return tuple(manifest_rows(Path(demos)))  # a DONE demo set never changes, so once per process is enough
+
+
 def archive_manifest(demos: Path, dest: Path) -> Path:
-    """dest/<demo dir name>.csv, written from `demos` unless already there (a demo set never changes once DONE)."""
+    """dest/<demo dir name>.csv for `demos`. Where that file holds another build of the same demo set (the same
+    configs give other demos on another machine's CPU, session 30), dest/<demo dir name>-<build digest>.csv."""
+    rows = _rows_once(str(demos))
     out = Path(dest) / f"{Path(demos).name}.csv"
+    if out.exists() and build_digest(read_manifest(out).values()) != build_digest(rows):
+        out = out.with_name(f"{out.stem}-{build_digest(rows)}.csv")
     if not out.exists():
-        write_manifest(Path(demos), out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_csv(out, COLUMNS, rows)
     return out
 
 

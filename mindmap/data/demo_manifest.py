@@ -61,8 +61,9 @@ def manifest_rows(demos: Path) -> list[dict]:
     return sorted(rows, key=lambda r: int(r["seed"]))
 
 
-def write_manifest(demos: Path, out: Path) -> list[dict]:
-    rows = manifest_rows(demos)
+def write_manifest(demos: Path, out: Path, rows=None) -> list[dict]:
+    """out (parent dirs made) from `rows`, by default the manifest of `demos`."""
+    rows = manifest_rows(demos) if rows is None else rows
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_csv(out, COLUMNS, rows)
     return rows
@@ -87,8 +88,7 @@ def archive_manifest(demos: Path, dest: Path) -> Path:
     if out.exists() and build_digest(read_manifest(out).values()) != build_digest(rows):
         out = out.with_name(f"{out.stem}-{build_digest(rows)}.csv")
     if not out.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_csv(out, COLUMNS, rows)
+        write_manifest(Path(demos), out, rows)
     return out
 
 

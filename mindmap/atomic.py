@@ -32,13 +32,18 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def atomic_write_csv(path: str | Path, fieldnames, rows) -> None:
-    """Write dict `rows` under a `fieldnames` header to `path` atomically, with \\n line ends on every platform."""
+def csv_text(fieldnames, rows) -> str:
+    """Dict `rows` under a `fieldnames` header as CSV text, with \\n line ends on every platform."""
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=fieldnames, lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
-    atomic_write_text(path, buffer.getvalue())
+    return buffer.getvalue()
+
+
+def atomic_write_csv(path: str | Path, fieldnames, rows) -> None:
+    """Write dict `rows` under a `fieldnames` header to `path` atomically (see csv_text)."""
+    atomic_write_text(path, csv_text(fieldnames, rows))
 
 
 def save_figure(fig, path: str | Path, dpi: float | None = None) -> Path:

@@ -15,14 +15,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
-import io
 import math
 import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mindmap.atomic import atomic_write_text, exclusive_lock, save_figure
+from mindmap.atomic import atomic_write_text, csv_text, exclusive_lock, save_figure
 
 COLUMNS = ("task", "variant", "seed", "episodes", "successes", "success_rate", "train_time_s",
            "eval_time_s", "config_hash", "git_commit", "status", "error")
@@ -204,12 +203,7 @@ def _remove_stale_tmp(path: Path) -> None:
 
 
 def _csv_text(rows: list[dict]) -> str:
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(COLUMNS)
-    for row in rows:
-        writer.writerow([_format(row[c]) for c in COLUMNS])
-    return buffer.getvalue()
+    return csv_text(COLUMNS, ({c: _format(row[c]) for c in COLUMNS} for row in rows))
 
 
 def _locked(path: Path):

@@ -22,8 +22,6 @@ that centre (world x, y; on the humanoid tasks the sign of y is the bin's side: 
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import sys
 from collections import Counter
 from dataclasses import asdict, dataclass, replace
@@ -32,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-from mindmap.atomic import atomic_write_text
+from mindmap.atomic import atomic_write_text, csv_text
 from mindmap.cli import entry_point
 from mindmap.config import ConfigError
 from mindmap.evaluate import ExpertActor, checkpoint_config, make_actor, read_episodes_csv, run_episode
@@ -194,11 +192,8 @@ def markdown(rows: list[dict], title: str) -> str:
         if held:
             lines += ["", f"control steps with the object grasped, {who} (episodes the policy held it): "
                           f"median {held[len(held) // 2]}, min {held[0]}, max {held[-1]}"]
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else ["seed"], lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    return "\n".join(lines + ["", "```csv", buffer.getvalue().rstrip(), "```", ""])
+    table = csv_text(list(rows[0]) if rows else ["seed"], rows)
+    return "\n".join(lines + ["", "```csv", table.rstrip(), "```", ""])
 
 
 @entry_point

@@ -23,15 +23,13 @@ the logged episode for any run evaluated that way (tools/diagnose_drops.py check
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from mindmap.atomic import atomic_write_text
+from mindmap.atomic import atomic_write_text, csv_text
 from mindmap.cli import entry_point
 from mindmap.config import ConfigError
 from mindmap.evaluate import checkpoint_config, make_actor, read_episodes_csv, run_episode
@@ -157,12 +155,9 @@ def summary(rows: list[dict]) -> list[str]:
 
 
 def markdown(rows: list[dict], title: str) -> str:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else ["seed"], lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
+    table = csv_text(list(rows[0]) if rows else ["seed"], rows)
     return "\n".join([f"# {title}", "", f"{len(rows)} episodes replayed up to the first grasp.", "", *summary(rows),
-                      "", "```csv", buffer.getvalue().rstrip(), "```", ""])
+                      "", "```csv", table.rstrip(), "```", ""])
 
 
 @entry_point

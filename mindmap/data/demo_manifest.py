@@ -84,9 +84,10 @@ def archive_manifest(demos: Path, dest: Path) -> Path:
     """dest/<demo dir name>.csv for `demos`. Where that file holds another build of the same demo set (the same
     configs give other demos on another machine's CPU, session 30), dest/<demo dir name>-<build digest>.csv."""
     rows = _rows_once(str(demos))
+    digest = build_digest(rows)
     out = Path(dest) / f"{Path(demos).name}.csv"
-    if out.exists() and build_digest(read_manifest(out).values()) != build_digest(rows):
-        out = out.with_name(f"{out.stem}-{build_digest(rows)}.csv")
+    if out.exists() and build_digest(read_manifest(out).values()) != digest:
+        out = out.with_name(f"{out.stem}-{digest}.csv")
     if not out.exists():
         write_manifest(Path(demos), out, rows)
     return out

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
+from mindmap.atomic import atomic_write_text
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ExperimentConfig
 
@@ -27,9 +27,7 @@ def load_skipped(out_dir: Path) -> dict[str, str]:
 
 
 def _save_skipped(out_dir: Path, skipped: dict[str, str]) -> None:
-    tmp = out_dir / "skipped.json.tmp"
-    tmp.write_text(json.dumps(skipped, indent=1, sort_keys=True))
-    os.replace(tmp, out_dir / "skipped.json")
+    atomic_write_text(out_dir / "skipped.json", json.dumps(skipped, indent=1, sort_keys=True))
 
 
 _ENV: dict = {}  # this process's task environment, built on its first episode

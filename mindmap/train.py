@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch.utils.data import default_collate
 
+from mindmap.atomic import atomic_write_csv
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, from_dict, load_config, save_config, stage_hash, to_dict
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
@@ -101,10 +102,7 @@ def _truncate_log(path: Path, iteration: int) -> None:
         return
     with path.open() as f:
         rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= iteration]
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, LOG_FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
+    atomic_write_csv(path, LOG_FIELDS, rows)  # a kill mid-rewrite must not lose the rows before the checkpoint
 
 
 def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, num_eef: int,
@@ -157,7 +155,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
     start = time.time()
     new_log = not log_path.exists()
     log_file = log_path.open("a", newline="")
-    writer = csv.DictWriter(log_file, LOG_FIELDS)
+    writer = csv.DictWriter(log_file, LOG_FIELDS, lineterminator="\n")  # the line ends atomic_write_csv uses
     if new_log:
         writer.writeheader()
     losses, val, ran = {}, float("nan"), 0

@@ -14,10 +14,11 @@ Writes results/memory_check/<task>.csv (one row per episode) and <task>.json (th
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
+
+from mindmap.atomic import atomic_write_csv, atomic_write_text
 
 
 def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=("transport",),
@@ -66,11 +67,8 @@ def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=(
                "expert_success": sum(r["success"] for r in rows) / max(1, len(rows))}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / f"{task}.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["seed"])
-        writer.writeheader()
-        writer.writerows(rows)
-    (out / f"{task}.json").write_text(json.dumps(summary, indent=2))
+    atomic_write_csv(out / f"{task}.csv", list(rows[0]) if rows else ["seed"], rows)
+    atomic_write_text(out / f"{task}.json", json.dumps(summary, indent=2))
     return summary
 
 
@@ -102,7 +100,7 @@ def expert_success(task: str, episodes: int = 100, seed_offset: int = 0,
                "mean_steps": sum(steps) / max(1, len(steps)), "max_steps": max(steps, default=0)}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"{task}_expert_success.json").write_text(json.dumps(summary, indent=2))
+    atomic_write_text(out / f"{task}_expert_success.json", json.dumps(summary, indent=2))
     return summary
 
 

@@ -61,12 +61,10 @@ def manifest_rows(demos: Path) -> list[dict]:
     return sorted(rows, key=lambda r: int(r["seed"]))
 
 
-def write_manifest(demos: Path, out: Path, rows=None) -> list[dict]:
-    """out (parent dirs made) from `rows`, by default the manifest of `demos`."""
-    rows = manifest_rows(demos) if rows is None else rows
+def write_manifest(out: Path, rows) -> None:
+    """Manifest `rows` (see manifest_rows) to `out` atomically, parent dirs made."""
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_csv(out, COLUMNS, rows)
-    return rows
 
 
 def build_digest(rows) -> str:
@@ -89,7 +87,7 @@ def archive_manifest(demos: Path, dest: Path) -> Path:
     if out.exists() and build_digest(read_manifest(out).values()) != digest:
         out = out.with_name(f"{out.stem}-{digest}.csv")
     if not out.exists():
-        write_manifest(Path(demos), out, rows)
+        write_manifest(out, rows)
     return out
 
 
@@ -127,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.command == "write":
-            rows = write_manifest(args.demos, args.out)
+            rows = manifest_rows(args.demos)
+            write_manifest(args.out, rows)
             demos = sum(r["status"] == "demo" for r in rows)
             print(f"{args.out}: {demos} demos, {len(rows) - demos} skipped seeds, "
                   f"{sum(int(r['frames']) for r in rows if r['status'] == 'demo')} frames")

@@ -11,7 +11,6 @@ set -euo pipefail
 if [ $# -lt 4 ]; then echo "usage: $0 SWEEP TASK VARIANT SEED [--set KEY=VALUE ...]" >&2; exit 2; fi
 sweep=$1 task=$2 variant=$3 seed=$4
 shift 4
-out=()
-if [ -n "${OUT:-}" ]; then out=(--out "$OUT"); fi
+out=(--out "${OUT:-results/$sweep}")  # the published table unless OUT names another
 exec "${PYTHON:-.venv/bin/python}" -m mindmap.sweep "$sweep" --preset cpu --tasks "$task" --variants "$variant" \
     --seeds "$seed" --cache runs "${out[@]}" "$@"

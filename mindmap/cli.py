@@ -1,15 +1,25 @@
-"""Arguments every CLI shares (--preset, --set, --import) and the exit-code-2 error boundary."""
+"""Arguments every CLI shares (--preset, --set, --import, -q, -v) and the exit-code-2 error boundary."""
 from __future__ import annotations
 
 import argparse
 import functools
 import sys
+import traceback
 from typing import Callable
 
-from mindmap.config import ConfigError
+from mindmap import console
+from mindmap.errors import UsageError
 from mindmap.registry import RegistryError, import_user_module
 
-USAGE_ERRORS = (ConfigError, RegistryError)
+USAGE_ERRORS = (UsageError, RegistryError)
+
+
+def add_verbosity_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-q", "--quiet", action="store_const", dest="verbosity", const=console.QUIET,
+                       help="no progress bars or messages, only results and errors")
+    group.add_argument("-v", "--verbose", action="store_const", dest="verbosity", const=console.VERBOSE,
+                       help="also the simulator's own log lines and full tracebacks")
 
 
 def add_config_arguments(parser: argparse.ArgumentParser, default_preset: str = "cpu") -> None:
@@ -19,15 +29,24 @@ def add_config_arguments(parser: argparse.ArgumentParser, default_preset: str = 
                         help="config override, repeatable, e.g. --set train.iterations=500")
     parser.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE_OR_PATH",
                         help="import a module or .py file first, so its @variant(...) functions register")
+    add_verbosity_arguments(parser)
 
 
 def load_imports(args: argparse.Namespace) -> None:
-    for spec in args.imports:
+    """Apply the shared arguments: the verbosity, then the --import modules."""
+    apply_verbosity(args)
+    for spec in getattr(args, "imports", []):
         import_user_module(spec)
 
 
+def apply_verbosity(args: argparse.Namespace) -> None:
+    if getattr(args, "verbosity", None) is not None:
+        console.set_verbosity(args.verbosity)
+
+
 def entry_point(main: Callable[..., int]) -> Callable[..., int]:
-    """Decorate a CLI's main(argv): a usage error prints one line and returns 2, not a traceback."""
+    """Decorate a CLI's main(argv): bad input prints one line and returns 2, an OSError (a full disk, a missing
+    file) one line and returns 1; neither a traceback (-v shows it)."""
     @functools.wraps(main)
     def wrapped(argv: list[str] | None = None) -> int:
         try:
@@ -35,4 +54,9 @@ def entry_point(main: Callable[..., int]) -> Callable[..., int]:
         except USAGE_ERRORS as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
+        except OSError as err:
+            if console.verbosity() >= console.VERBOSE:
+                traceback.print_exc()
+            print(f"error: {err}", file=sys.stderr)
+            return 1
     return wrapped

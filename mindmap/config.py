@@ -11,13 +11,53 @@ import json
 import typing
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 from mindmap.atomic import atomic_write_text
+from mindmap.errors import ConfigError
 
 
-class ConfigError(ValueError):
-    """A bad override, key or value; CLIs turn it into exit code 2."""
+@dataclass(frozen=True)
+class Range:
+    """The values a number field allows: low <= value (low < value when low_open) and value <= high."""
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    integer: bool = False
+
+    def allows(self, value) -> bool:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (self.integer and not isinstance(value, int)):
+            return False
+        if value != value or value in (float("inf"), float("-inf")):
+            return False
+        if self.low is not None and (value <= self.low if self.low_open else value < self.low):
+            return False
+        return self.high is None or value <= self.high
+
+    def __str__(self) -> str:
+        kind = "a whole number" if self.integer else "a number"
+        if self.low is not None and self.high is not None:
+            return f"{kind} in {'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+        if self.low is not None:
+            return f"{kind} {'>' if self.low_open else '>='} {self.low:g}"
+        return f"{kind} <= {self.high:g}" if self.high is not None else kind
+
+
+def count(low: int = 1) -> Range:
+    return Range(low=low, integer=True)
+
+
+POSITIVE = Range(low=0, low_open=True)
+FRACTION = Range(low=0, high=1)                  # [0, 1]
+OPEN_FRACTION = Range(low=0, high=1, low_open=True)  # (0, 1]
+
+
+def check_ranges(obj) -> None:
+    """ConfigError naming `section.field`, its value and the allowed range, for the first field out of range."""
+    for name, allowed in obj.RANGES.items():
+        value = getattr(obj, name)
+        if not allowed.allows(value):
+            raise ConfigError(f"{obj.SECTION}.{name}={value!r}: expected {allowed}")
 
 
 @dataclass(frozen=True)
@@ -32,6 +72,14 @@ class TaskConfig:
     # humanoid side grasps (drill_in_box, stick_in_bin): the expert's pick slides this much further in along the
     # palm normal, metres (drill_in_box's default is in TASK_DEFAULTS)
     grasp_depth: float = 0.0
+
+    SECTION: ClassVar[str] = "task"
+    RANGES: ClassVar[dict] = {"num_demos": count(1), "demo_seed_offset": count(0), "image_size": count(8),
+                                "record_every": count(1), "max_steps": count(1), "keypose_timeout": count(1),
+                                "grasp_depth": Range(-0.1, 0.1)}
+
+    def __post_init__(self):
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -49,6 +97,16 @@ class ReconstructionConfig:
     # (with stride 2, 65 % of stick_in_bin's decision frames were never trained on; results/ANALYSIS.md)
     keep_decision_frames: bool = False
 
+    SECTION: ClassVar[str] = "reconstruction"
+    RANGES: ClassVar[dict] = {"voxel_size": Range(0, 1, low_open=True), "truncation_voxels": count(1),
+                                "blend_alpha": OPEN_FRACTION, "depth_min": Range(0), "depth_max": POSITIVE,
+                                "num_vertices": count(1), "sample_stride": count(1)}
+
+    def __post_init__(self):
+        check_ranges(self)
+        if self.depth_max <= self.depth_min:
+            raise ConfigError(f"reconstruction.depth_max={self.depth_max}: expected more than depth_min={self.depth_min}")
+
 
 @dataclass(frozen=True)
 class FeaturesConfig:
@@ -57,6 +115,12 @@ class FeaturesConfig:
     dim: int = 0                      # PCA channels before fusion; 0 keeps full features
     batch_size: int = 16
     append_colour: bool = False       # add each feature cell's mean RGB after the PCA (DINOv2 is colour-jitter trained)
+
+    SECTION: ClassVar[str] = "features"
+    RANGES: ClassVar[dict] = {"input_size": count(1), "dim": count(0), "batch_size": count(1)}
+
+    def __post_init__(self):
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -74,6 +138,16 @@ class ModelConfig:
     fps_ratio: float = 0.2            # farthest point sampling keeps this fraction of context
     num_branch_layers: int = 2        # self-attention layers in each of the position and rotation branches
 
+    SECTION: ClassVar[str] = "model"
+    RANGES: ClassVar[dict] = {"external_grid_scale": count(1), "embedding_dim": count(1), "num_heads": count(1),
+                                "history": count(1), "num_history_layers": count(0), "num_cross_layers": count(0),
+                                "num_self_layers": count(0), "fps_ratio": OPEN_FRACTION, "num_branch_layers": count(0)}
+
+    def __post_init__(self):
+        check_ranges(self)
+        if self.embedding_dim % self.num_heads:
+            raise ConfigError(f"model.embedding_dim={self.embedding_dim}: expected a multiple of model.num_heads={self.num_heads}")
+
 
 @dataclass(frozen=True)
 class DiffusionConfig:
@@ -82,6 +156,15 @@ class DiffusionConfig:
     sampler: Literal["ddpm", "ddim"] = "ddpm"
     position_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "scaled_linear"
     rotation_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "squaredcos_cap_v2"
+
+    SECTION: ClassVar[str] = "diffusion"
+    RANGES: ClassVar[dict] = {"train_steps": count(1), "inference_steps": count(1)}
+
+    def __post_init__(self):
+        check_ranges(self)
+        if self.inference_steps > self.train_steps:
+            raise ConfigError(f"diffusion.inference_steps={self.inference_steps}: expected at most "
+                              f"diffusion.train_steps={self.train_steps}")
 
 
 @dataclass(frozen=True)
@@ -98,6 +181,14 @@ class TrainConfig:
     init_from: str = ""               # checkpoint dir (its best.pt) or .pt file whose weights start training;
                                       # the optimiser and LR schedule start fresh ("train further")
 
+    SECTION: ClassVar[str] = "train"
+    RANGES: ClassVar[dict] = {"iterations": count(1), "batch_size": count(1), "lr": POSITIVE, "weight_decay": Range(0),
+                                "lr_decay_fraction": FRACTION, "lr_final_scale": FRACTION, "val_every": count(1),
+                                "val_fraction": Range(0, 0.9), "num_threads": count(1)}
+
+    def __post_init__(self):
+        check_ranges(self)
+
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -105,6 +196,13 @@ class EvalConfig:
     seed_offset: int = 1_000_000      # eval seeds start here: disjoint from demo seeds by construction
     integrate_every: int = 1          # integrate the ego frame every k control steps (match record_every)
     max_steps: int = 500              # closed-loop episode cap in control steps
+
+    SECTION: ClassVar[str] = "eval"
+    RANGES: ClassVar[dict] = {"episodes": count(1), "seed_offset": count(0), "integrate_every": count(1),
+                                "max_steps": count(1)}
+
+    def __post_init__(self):
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -119,6 +217,10 @@ class ExperimentConfig:
     seed: int = 0
     variant: str = "mindmap"
     preset: str = "paper"
+
+    def __post_init__(self):
+        if not count(0).allows(self.seed):
+            raise ConfigError(f"seed={self.seed!r}: expected {count(0)}")
 
 
 SECTIONS = ("task", "reconstruction", "features", "model", "diffusion", "train", "eval")
@@ -291,6 +393,18 @@ def load_config(path: str | Path) -> ExperimentConfig:
     return from_json((path / "config.json" if path.is_dir() else path).read_text())
 
 
+def canonical_init_from(value: str) -> str:
+    """train.init_from as it enters hashes: a checkpoint in a cache's train/ directory is named by that stage
+    directory's own name (<task>-<variant>-s<seed>-<hash>) under the default cache runs/, as the published rows
+    were, so the same experiment hashes alike wherever its cache lives; any other path is kept as given."""
+    path, file = Path(value), None
+    if path.suffix == ".pt":
+        path, file = path.parent, path.name
+    if not value or path.parent.name != "train":
+        return value
+    return "/".join(["runs", "train", path.name] + ([file] if file else []))
+
+
 def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12, task_version: int | None = None,
                success_version: int | None = None) -> str:
     """Stable content hash of exactly the config parts `stage` depends on (see STAGE_DEPENDENCIES).
@@ -300,6 +414,7 @@ def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12, task_version
     if stage not in STAGE_DEPENDENCIES:
         raise ConfigError(f"unknown stage {stage!r}; expected one of {', '.join(STAGE_DEPENDENCIES)}")
     data = to_dict(cfg)
+    data["train"]["init_from"] = canonical_init_from(data["train"]["init_from"])
     for key in LATER_FIELDS.keys() - set(later_fields_set(cfg)):  # at their default, they leave old hashes as they were
         section, name = key.split(".")
         del data[section][name]

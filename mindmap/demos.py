@@ -13,11 +13,33 @@ import sys
 import time
 from pathlib import Path
 
+from mindmap import console
 from mindmap.atomic import atomic_write_text
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ExperimentConfig
+from mindmap.errors import CorruptFileError
 
 MAX_ATTEMPT_FACTOR = 3   # give up after 3 * num + 10 seeds: an expert that fails that often is broken
+
+
+def damaged_demos(out_dir: Path) -> list[str]:
+    """Demo files of a finished set that fail their MANIFEST.json checksums; a set from before manifests existed
+    is read file by file instead, and gets a manifest when every file reads."""
+    from mindmap.checksums import damaged_files, write_manifest
+    from mindmap.data.demo_file import list_episodes, read_episode
+    damaged = damaged_files(out_dir)
+    if damaged is not None:
+        return damaged
+    damaged, names = [], []
+    for path in list_episodes(out_dir):
+        try:
+            read_episode(path)
+            names.append(path.name)
+        except CorruptFileError:
+            damaged.append(path.name)
+    if not damaged:
+        write_manifest(out_dir, names)
+    return damaged
 
 
 def load_skipped(out_dir: Path) -> dict[str, str]:
@@ -82,7 +104,7 @@ def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None =
     first = cfg.task.demo_seed_offset
     seeds = [s for s in range(first, first + MAX_ATTEMPT_FACTOR * num + 10) if str(s) not in skipped]
     done: list[Path] = []
-    bar = tqdm(total=num, desc=f"demos {cfg.task.name}", unit="demo", disable=not progress)
+    bar = tqdm(total=num, desc=f"demos {cfg.task.name}", unit="demo", disable=not console.show_progress(progress))
     pool = episode_pool(workers)
     try:
         jobs = ((cfg, seed, out_dir / episode_filename(seed)) for seed in seeds)
@@ -124,9 +146,11 @@ def main(argv: list[str] | None = None) -> int:
     overrides = list(args.overrides)
     if args.seed_offset is not None:
         overrides.append(f"task.demo_seed_offset={args.seed_offset}")
+    if args.num is not None:  # checked with the config's ranges
+        overrides.append(f"task.num_demos={args.num}")
     cfg = build_config(task=args.task, preset=args.preset, overrides=overrides)
     start = time.time()
-    paths = generate_demos(cfg, args.out, num=args.num)
+    paths = generate_demos(cfg, args.out)
     minutes = (time.time() - start) / 60
     print(f"{len(paths)} demos of {cfg.task.name} in {args.out} ({minutes:.1f} min)")
     return 0

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from mindmap import console
 from mindmap.atomic import atomic_write_csv
 from mindmap.cli import add_config_arguments, entry_point, load_imports
 from mindmap.config import ConfigError, ExperimentConfig, apply_overrides, load_config
@@ -182,13 +183,15 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     PolicyActor by a subclass (a diagnostic in tools/).
     """
     n = episodes if episodes is not None else cfg.eval.episodes
+    if n < 1:
+        raise ConfigError(f"episodes={n}: expected at least 1")
     seeds = [cfg.eval.seed_offset + i for i in range(n)]
     done = {r.seed: r for r in read_episodes_csv(out_csv)} if resume and out_csv and Path(out_csv).is_file() else {}
     todo = [seed for seed in seeds if seed not in done]
     if todo:
         env, agent = make_actor(cfg, actor, checkpoint, policy_actor)
         try:
-            for seed in tqdm(todo, desc=f"eval {cfg.task.name} {actor}", disable=not progress):
+            for seed in tqdm(todo, desc=f"eval {cfg.task.name} {actor}", disable=not console.show_progress(progress)):
                 done[seed] = run_episode(env, agent, seed, cfg)
                 if out_csv is not None:
                     write_episodes_csv([done[s] for s in seeds if s in done], Path(out_csv))
@@ -212,7 +215,7 @@ def make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None, polic
         return env, IdleActor(env)
     from mindmap.features.pca import PCA
     from mindmap.reproducible import reproducible_numerics
-    from mindmap.train import load_policy
+    from mindmap.policy.checkpoint import load_policy
     reproducible_numerics(cfg.train.num_threads)  # the sweep's thread count: the CLI and replays rerun its episodes
     policy, _ = load_policy(checkpoint)
     pca_path = Path(checkpoint) / "pca.npz"
@@ -265,19 +268,20 @@ def main(argv=None) -> int:
     add_config_arguments(parser)
     args = parser.parse_args(argv)
     load_imports(args)
+    overrides = list(args.overrides) + ([f"eval.episodes={args.episodes}"] if args.episodes is not None else [])
     if args.actor == "policy":
         if args.checkpoint is None:
             raise ConfigError("--checkpoint is required for --actor policy")
-        cfg = checkpoint_config(args.checkpoint, args.overrides)
+        cfg = checkpoint_config(args.checkpoint, overrides)
         if args.task and args.task != cfg.task.name:
             raise ConfigError(f"--task {args.task}: the checkpoint was trained on {cfg.task.name}")
     else:
         from mindmap.variants import build_config
-        cfg = build_config(task=args.task or "cube_stacking", preset=args.preset, overrides=args.overrides)
-    results = evaluate(cfg, args.actor, args.checkpoint, args.episodes, args.out)
+        cfg = build_config(task=args.task or "cube_stacking", preset=args.preset, overrides=overrides)
+    results = evaluate(cfg, args.actor, args.checkpoint, out_csv=args.out)
     wins = sum(r.success for r in results)
     reasons = failure_counts(results)
-    print(f"{cfg.task.name} {args.actor}: {wins}/{len(results)} successes ({100 * wins / max(len(results), 1):.0f} %)"
+    print(f"{cfg.task.name} {args.actor}: {wins}/{len(results)} successes ({100 * wins / len(results):.0f} %)"
           f"; failures: {reasons or 'none'}")
     return 0
 

@@ -80,6 +80,9 @@ class LocalLauncher:
             raise ValueError(f"local launcher: jobs={jobs!r}; expected an integer >= 1")
         self.jobs = jobs
 
+    def preflight(self) -> None:
+        """Nothing to check: this machine runs the jobs."""
+
     def run(self, fn: Callable, jobs: Sequence[Any]) -> Iterator[tuple[Any, Outcome]]:
         """Yield (job, fn(job) or its exception) for every job, in completion order."""
         if self.jobs == 1:
@@ -177,12 +180,23 @@ class SlurmLauncher:
         self.array_parallelism, self.poll_s = array_parallelism, poll_s
         self.extra_parameters = dict(extra_parameters or {})
 
+    def preflight(self) -> None:
+        """ValueError when jobs cannot be submitted from here (no submitit, or no sbatch for a real cluster)."""
+        try:
+            _import_submitit()
+        except ImportError as err:
+            raise ValueError(str(err)) from None
+        if self.cluster == "slurm" and shutil.which("sbatch") is None:
+            raise ValueError("slurm launcher: sbatch not found on PATH; run the sweep on a Slurm login node, "
+                             "or pass --launcher-opt cluster=local to run the same jobs as local subprocesses")
+
     def make_executor(self):
         """The configured submitit executor (exposed so a user can inspect or tweak it)."""
         submitit = _import_submitit()
-        if self.cluster == "slurm" and shutil.which("sbatch") is None:
-            raise RuntimeError("slurm launcher: sbatch not found on PATH; run the sweep on a Slurm login node, "
-                               "or use cluster='local' to run the same jobs as local subprocesses")
+        try:
+            self.preflight()
+        except ValueError as err:
+            raise RuntimeError(str(err)) from None
         executor = submitit.AutoExecutor(folder=self.folder, cluster=self.cluster)
         executor.update_parameters(name=self.name, slurm_array_parallelism=self.array_parallelism,
                                    **self.options.executor_parameters(), **self.extra_parameters)

@@ -11,8 +11,10 @@ import time
 from functools import lru_cache
 from pathlib import Path
 
-from mindmap.config import ExperimentConfig, from_json, save_config, stage_hash
+from mindmap import console
 from mindmap.atomic import atomic_write_bytes, atomic_write_text, exclusive_lock
+from mindmap.checksums import write_manifest
+from mindmap.config import ExperimentConfig, from_json, save_config, stage_hash
 
 DONE = "DONE.json"  # a stage directory is finished when this file exists
 
@@ -38,14 +40,24 @@ def stage_lock(out: Path):
 
 
 def demos_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:
-    from mindmap.demos import generate_demos
+    """The task's demos, made once; a finished set whose files no longer match their checksums (truncated,
+    changed on disk) has those demos removed and made again, the same seeds in the same order."""
+    from mindmap.demos import damaged_demos, generate_demos
     out = stage_dir(cfg, root, "demos")
     with stage_lock(out):
+        if (out / DONE).is_file():
+            damaged = damaged_demos(out)
+            for name in damaged:
+                console.info(f"{out / name}: damaged on disk (checksum or read failed); rebuilding it")
+                (out / name).unlink(missing_ok=True)
+            if damaged:
+                (out / DONE).unlink()
         if not (out / DONE).is_file():
             out.mkdir(parents=True, exist_ok=True)
             save_config(cfg, out)
             start = time.perf_counter()
-            generate_demos(cfg, out, progress=progress)  # resumable on its own: finished episodes are kept
+            paths = generate_demos(cfg, out, progress=progress)  # resumable on its own: finished episodes are kept
+            write_manifest(out, [p.name for p in paths])
             _write_json(out / DONE, {"wall_s": time.perf_counter() - start})
     return out
 
@@ -77,6 +89,8 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
                         KeyposeDataset(data_dir, "val", cfg.train.val_fraction), out,
                         feature_dim=meta["feature_dim"], num_eef=meta["num_eef"], has_head=meta["has_head"],
                         workspace=tuple(meta["workspace"]))
+        if not (out / "best.pt").is_file():  # never a finished-looking stage without its checkpoint
+            raise RuntimeError(f"{out}: training ended without writing best.pt ({summary})")
         _write_json(out / DONE, {"wall_s": time.perf_counter() - start, "dataset": str(data_dir), **summary})
     return out
 

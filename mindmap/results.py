@@ -21,6 +21,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mindmap.cli import add_verbosity_arguments, apply_verbosity
 from mindmap.atomic import atomic_write_text, csv_text, exclusive_lock, save_figure
 
 COLUMNS = ("task", "variant", "seed", "episodes", "successes", "success_rate", "train_time_s",
@@ -469,7 +470,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("csv", type=Path, help="results/<sweep>/runs.csv")
     parser.add_argument("--variants", nargs="+", help="row order (default: order of first appearance)")
     parser.add_argument("--tasks", nargs="+", help="column order (default: order of first appearance)")
+    add_verbosity_arguments(parser)
     args = parser.parse_args(argv)
+    apply_verbosity(args)
     if not args.csv.is_file():
         print(f"error: {args.csv}: no such file; expected results/<sweep>/runs.csv", file=sys.stderr)
         return 2

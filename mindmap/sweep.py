@@ -1,12 +1,14 @@
 """Sweep CLI: every (task, variant, seed) of a sweep definition through demos -> dataset -> train -> eval.
 
-    python -m mindmap.sweep ablations --preset smoke --dry-run
-    python -m mindmap.sweep paper --preset cpu --seeds 0 1 2   # the published protocol, trained in stages
-                                                               # (variants.warm_start_schedule)
+    python -m mindmap.sweep ablations --preset smoke --seeds 0     # writes runs/results/ablations-smoke/
+    python -m mindmap.sweep paper --preset cpu --seeds 0 1 2       # the published protocol, trained in stages
+                                                                   # (variants.warm_start_schedule)
+    python -m mindmap.sweep paper --preset cpu --out results/paper # add rows to the published Table 1
 
 A sweep definition is a JSON file in experiments/ (or any path): {"variants", "tasks", "seeds"}.
-Finished runs are rows in <out>/runs.csv (their per-episode rows in <out>/episodes/); a resumed sweep skips them,
-and takes a run another sweep in results/ finished with the same config hash (its row and episodes) instead of rerunning it.
+Finished runs are rows in <out>/runs.csv (their per-episode rows in <out>/episodes/); a resumed sweep skips them.
+With --reuse-from DIR, a run that DIR/runs.csv finished with the same config hash is copied (row and episodes)
+instead of rerun; no other directory is ever read for rows.
 """
 from __future__ import annotations
 
@@ -18,7 +20,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Mapping
 
+from mindmap import console
 from mindmap.cli import add_config_arguments, entry_point, load_imports
+from mindmap.launchers import make_launcher
 from mindmap.config import ConfigError, ExperimentConfig, load_config, stage_hash, to_json
 from mindmap.variants import TASK_WARM_START_ITERATIONS, WARM_START_ITERATIONS, build_config, warm_start_schedule
 
@@ -33,16 +37,29 @@ def load_sweep(name_or_path: str) -> dict:
     if not path.is_file():
         known = sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.json"))
         raise ConfigError(f"unknown sweep {name_or_path!r}; known: {', '.join(known)} (or a path to a .json file)")
-    data = json.loads(path.read_text())
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ConfigError(f"sweep file {path}: not valid JSON at line {err.lineno}, column {err.colno}: {err.msg}; "
+                          'expected {"variants": [...], "tasks": [...], "seeds": [...]}') from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"sweep file {path}: expected a JSON object with keys variants, tasks, seeds")
     missing = {"variants", "tasks", "seeds"} - set(data)
     if missing:
         raise ConfigError(f"sweep file {path}: missing keys {sorted(missing)}")
+    for key, kind in (("variants", str), ("tasks", str), ("seeds", int)):
+        value = data[key]
+        if not isinstance(value, list) or not value or not all(isinstance(v, kind) and not isinstance(v, bool)
+                                                               for v in value):
+            raise ConfigError(f"sweep file {path}: {key!r} is {json.dumps(value)}; expected a non-empty list of "
+                              f"{'names' if kind is str else 'whole numbers'}, e.g. "
+                              f"{json.dumps(['mindmap'] if key == 'variants' else ['mug_in_drawer'] if key == 'tasks' else [0, 1, 2])}")
     return {"name": path.stem, **data}
 
 
-def default_out_dir(sweep: str, preset: str) -> Path:
-    # the cpu preset is the published one; other presets never overwrite its results
-    return Path("results") / (sweep if preset == "cpu" else f"{sweep}-{preset}")
+def default_out_dir(sweep: str, preset: str, cache: Path) -> Path:
+    """Beside the cache, never under results/: the published tables there change only when --out names them."""
+    return Path(cache) / "results" / f"{sweep}-{preset}"
 
 
 def plan_runs(args: argparse.Namespace) -> tuple[dict, list[ExperimentConfig]]:
@@ -129,9 +146,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--tasks", nargs="+", help="restrict to these tasks (default: the sweep's)")
     parser.add_argument("--variants", nargs="+", help="restrict to these variants (default: the sweep's)")
     parser.add_argument("--seeds", nargs="+", type=int, help="seeds to run (default: the sweep's, 0 1 2)")
-    parser.add_argument("--out", type=Path, help="results directory (default results/<sweep>[-<preset>])")
+    parser.add_argument("--out", type=Path, help="results directory (default <cache>/results/<sweep>-<preset>); "
+                                                 "the published tables are results/paper and results/ablations")
     parser.add_argument("--cache", type=Path, default=Path("runs"),
                         help="where demos, datasets and checkpoints are cached by config hash (default runs/)")
+    parser.add_argument("--reuse-from", type=Path, action="append", default=[], metavar="DIR",
+                        help="repeatable: a run that DIR/runs.csv finished with the same config hash, and whose "
+                             "episodes DIR/episodes/ holds, is copied into --out instead of rerun "
+                             "(e.g. --reuse-from results/paper); without it no other directory is read")
     parser.add_argument("--launcher", default="local", help="local | slurm (default local)")
     parser.add_argument("--jobs", type=int, default=1, help="runs at a time (local processes or slurm array parallelism)")
     parser.add_argument("--launcher-opt", dest="launcher_options", action="append", default=[], metavar="KEY=VALUE",
@@ -161,12 +183,19 @@ def main(argv: list[str] | None = None) -> int:
         earlier[to_json(last)] = tuple(to_json(c) for c in before)
         planned.append(last)
     configs = planned
+    try:  # a bad launcher option fails here, also in a dry run, before anything is written
+        launcher = make_launcher(args.launcher, jobs=args.jobs, options=args.launcher_options)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    for directory in args.reuse_from:
+        if not (directory / "runs.csv").is_file():
+            raise ConfigError(f"--reuse-from {directory}: no runs.csv there; expected a sweep's results directory")
     if args.dry_run:
         for cfg in configs:
             print(f"{cfg.task.name:15s} {cfg.variant:18s} seed={cfg.seed}  hash={stage_hash(cfg, 'eval')}")
         print(f"{len(configs)} runs ({sweep['name']}, preset {args.preset})")
         return 0
-    return execute(sweep, configs, args, earlier)
+    return execute(sweep, configs, args, earlier, launcher)
 
 
 def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Path) -> None:
@@ -180,30 +209,31 @@ def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Pa
                               "results directory, or move that row aside (tools/move_runs.py) to rerun it here")
 
 
-def published_runs(out: Path) -> dict[str, tuple[dict, Path]]:
-    """config hash -> (ok row, its results directory) over the sibling sweeps' runs.csv beside `out`: a run of
-    the same config finished by another sweep (the same hash means the same config, as in the cache)."""
+def published_runs(sources: list[Path], out: Path) -> dict[str, tuple[dict, Path]]:
+    """config hash -> (ok row, its results directory) over the runs.csv of the named `sources` (not `out`): a run
+    of the same config finished by another sweep (the same hash means the same config, as in the cache)."""
     from mindmap import results
     found, own = {}, Path(out).resolve()
-    for csv_path in sorted(own.parent.glob("*/runs.csv")):
-        if csv_path.parent == own:
+    for source in sources:
+        csv_path = Path(source) / "runs.csv"
+        if csv_path.parent.resolve() == own:
             continue
         try:
             rows = results.read_runs(csv_path)
-        except ValueError as err:  # someone else's file: not ours to judge, and no reason to stop this sweep
-            print(f"not reusing runs from {csv_path}: {err}", file=sys.stderr)
-            continue
+        except ValueError as err:
+            raise ConfigError(f"--reuse-from {source}: {err}") from None
         for row in rows:
             if row["status"] == "ok" and row["config_hash"]:
                 found.setdefault(row["config_hash"], (row, csv_path.parent))
     return found
 
 
-def reuse_published(todo: list[ExperimentConfig], out: Path, cache: Path) -> list[ExperimentConfig]:
-    """Copy into `out` the rows (and archived episodes) that another sweep already has for these configs;
+def reuse_published(todo: list[ExperimentConfig], published: dict[str, tuple[dict, Path]], out: Path,
+                    cache: Path) -> list[ExperimentConfig]:
+    """Copy into `out` the rows (and archived episodes) that `published` (published_runs) has for these configs;
     returns the configs still to run. Without an archive a row is not taken: no row goes without its episodes."""
     from mindmap import pipeline, results
-    published, left = published_runs(out), []
+    left = []
     for cfg in todo:
         row, source = published.get(stage_hash(cfg, "eval"), (None, None))
         name = pipeline.stage_dir(cfg, cache, "eval").name
@@ -212,29 +242,33 @@ def reuse_published(todo: list[ExperimentConfig], out: Path, cache: Path) -> lis
             continue
         pipeline.copy_run_files(source / "episodes" / name, out / "episodes" / name)
         results.append_run(out / "runs.csv", row)
-        print(f"{cfg.task.name} {cfg.variant} seed={cfg.seed}: reused from {source} (same config hash)")
+        console.info(f"{cfg.task.name} {cfg.variant} seed={cfg.seed}: reused from {source} (same config hash)")
     return left
 
 
 def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespace,
-            earlier: dict[str, tuple[str, ...]]) -> int:
+            earlier: dict[str, tuple[str, ...]], launcher) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
     from mindmap.data.demo_manifest import archive_manifest
-    from mindmap.launchers import make_launcher
     pipeline.loaded_commit()  # rows this process writes (failed runs included) carry the tree as it starts
     try:
-        launcher = make_launcher(args.launcher, jobs=args.jobs, options=args.launcher_options)
-    except ValueError as err:  # a bad launcher option is a usage error: exit 2 before anything is written
+        launcher.preflight()  # e.g. no sbatch on this machine: exit 2 before --out exists
+    except ValueError as err:
         raise ConfigError(str(err)) from None
+    if any(c.features.extractor == "dinov2_vits14" for c in configs):
+        from mindmap.features.dinov2 import onnx_path
+        onnx_path()  # its weights come in a wheel pip does not install with the project: say so before any work
     sweep_name = sweep["name"]
     variants, tasks = _unique([c.variant for c in configs]), _unique([c.task.name for c in configs])
-    out = args.out or default_out_dir(sweep_name, args.preset)
+    out = args.out or default_out_dir(sweep_name, args.preset, args.cache)
     csv_path = out / "runs.csv"
     done = results.finished_keys(csv_path)
     check_same_configs(configs, done, csv_path)
+    published = published_runs(args.reuse_from, out)  # read before anything is written
     out.mkdir(parents=True, exist_ok=True)
-    todo = reuse_published([c for c in configs if (c.task.name, c.variant, c.seed) not in done], out, args.cache)
-    print(f"{sweep_name}: {len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do")
+    todo = reuse_published([c for c in configs if (c.task.name, c.variant, c.seed) not in done], published,
+                           out, args.cache)
+    console.info(f"{sweep_name}: {len(configs)} runs, {len(configs) - len(todo)} already finished, {len(todo)} to do")
     by_json = {to_json(c): c for c in todo}
     jobs = [(cfg_json, str(args.cache), earlier[cfg_json]) for cfg_json in by_json]
     failures, start = [], time.time()
@@ -250,9 +284,9 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
             archive_manifest(pipeline.stage_dir(cfg, args.cache, "demos"), out / "demo_manifests")
         results.append_run(csv_path, row)
         elapsed = time.time() - start
-        print(f"[{index}/{len(todo)}] {cfg.task.name} {cfg.variant} seed={cfg.seed}: {row['status']} "
+        console.info(f"[{index}/{len(todo)}] {cfg.task.name} {cfg.variant} seed={cfg.seed}: {row['status']} "
               f"success={row['success_rate']} ({elapsed / 60:.1f} min elapsed, "
-              f"~{elapsed / index * (len(todo) - index) / 60:.1f} min left)", flush=True)
+              f"~{elapsed / index * (len(todo) - index) / 60:.1f} min left)")
     # the table covers the whole sweep definition, so a run restricted by --variants/--tasks does not hide earlier rows
     results.write_outputs(csv_path, _unique(sweep["variants"] + variants), _unique(sweep["tasks"] + tasks))
     if failures:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
 import random
 import sys
 import time
@@ -21,9 +20,11 @@ import numpy as np
 import torch
 from torch.utils.data import default_collate
 
+from mindmap import console
 from mindmap.atomic import atomic_write_csv
 from mindmap.cli import add_config_arguments, entry_point, load_imports
-from mindmap.config import ConfigError, ExperimentConfig, from_dict, load_config, save_config, stage_hash, to_dict
+from mindmap.config import ConfigError, ExperimentConfig, from_dict, save_config, stage_hash, to_dict
+from mindmap.policy.checkpoint import build_policy, load_checkpoint, save_checkpoint
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
 from mindmap.reproducible import reproducible_numerics
 
@@ -55,16 +56,6 @@ def make_optimizer(policy: Policy, cfg: ExperimentConfig):
     scheduler = torch.optim.lr_scheduler.LambdaLR(
         optimizer, lambda i: 1.0 - (1.0 - final) * min(i / decay_iters, 1.0))
     return optimizer, scheduler
-
-
-def build_policy(cfg: ExperimentConfig, feature_dim: int, num_eef: int, has_head: bool, workspace) -> Policy:
-    return Policy(cfg.model, cfg.diffusion, feature_dim, num_eef, has_head, workspace)
-
-
-def _save_atomic(obj, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
 
 
 def _rng_state(noise_gen: torch.Generator) -> dict:
@@ -127,7 +118,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
     iteration, best_val, best_iteration, elapsed_before = 0, float("inf"), -1, 0.0
     log_path = out / "log.csv"
     if (out / "last.pt").exists():
-        state = torch.load(out / "last.pt", weights_only=False)
+        state = load_checkpoint(out / "last.pt")
         # only what training depends on must match (eval-only fields, e.g. the sampler, may differ)
         if stage_hash(from_dict(state["config"]), "train") != stage_hash(cfg, "train") or state["meta"] != meta:
             raise ConfigError(f"{out / 'last.pt'} was written by a different config; use another --out")
@@ -138,18 +129,18 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
         iteration, best_val, best_iteration = state["iteration"], state["best_val"], state["best_iteration"]
         elapsed_before = state["elapsed_s"]
         _truncate_log(log_path, iteration)
-        print(f"resuming from {out / 'last.pt'} at iteration {iteration}")
+        console.info(f"resuming from {out / 'last.pt'} at iteration {iteration}")
     elif cfg.train.init_from:
         init_weights(policy, Path(cfg.train.init_from), meta)
     save_config(cfg, out)
-    print(describe_parameters(policy))
+    console.info(describe_parameters(policy))
 
     def checkpoint(path: Path, full: bool):
         state = dict(model=policy.state_dict(), config=to_dict(cfg), meta=meta, iteration=iteration,
                      best_val=best_val, best_iteration=best_iteration, elapsed_s=elapsed_before + time.time() - start)
         if full:
             state.update(optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(), rng=_rng_state(noise_gen))
-        _save_atomic(state, path)
+        save_checkpoint(state, path)
 
     total_iters, bs = cfg.train.iterations, cfg.train.batch_size
     start = time.time()
@@ -159,7 +150,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
     if new_log:
         writer.writeheader()
     losses, val, ran = {}, float("nan"), 0
-    bar = tqdm(total=total_iters, initial=iteration, disable=not progress, dynamic_ncols=True, desc="train")
+    bar = tqdm(total=total_iters, initial=iteration, disable=not console.show_progress(progress), dynamic_ncols=True, desc="train")
     policy.train()
     try:
         while iteration < total_iters:
@@ -203,25 +194,14 @@ def init_weights(policy: Policy, source: Path, meta: dict) -> None:
     path = source / "best.pt" if source.is_dir() else source
     if not path.is_file():
         raise ConfigError(f"train.init_from={str(source)!r}: no checkpoint there (expected a dir with best.pt or a .pt)")
-    state = torch.load(path, weights_only=False)
+    state = load_checkpoint(path)
     if state["meta"] != meta:
         raise ConfigError(f"train.init_from={str(source)!r}: trained for {state['meta']}, this run needs {meta}")
     try:
         policy.load_state_dict(state["model"])
     except RuntimeError as error:
         raise ConfigError(f"train.init_from={str(source)!r}: a different model architecture ({error})") from None
-    print(f"initialised from {path} (trained {state['iteration']} iterations)")
-
-
-def load_policy(checkpoint_dir, which: str = "best") -> tuple[Policy, ExperimentConfig]:
-    """The trained policy (eval mode) from checkpoint_dir/{which}.pt, and its config."""
-    directory = Path(checkpoint_dir)
-    state = torch.load(directory / f"{which}.pt", weights_only=False)
-    cfg = from_dict(state["config"]) if "config" in state else load_config(directory)
-    meta = state["meta"]
-    policy = build_policy(cfg, meta["feature_dim"], meta["num_eef"], meta["has_head"], meta["workspace"])
-    policy.load_state_dict(state["model"])
-    return policy.eval(), cfg
+    console.info(f"initialised from {path} (trained {state['iteration']} iterations)")
 
 
 @entry_point

@@ -1,7 +1,9 @@
+from pathlib import Path
+
 import pytest
 
-from mindmap.config import (ConfigError, ExperimentConfig, apply_overrides, from_json, load_config,
-                            parse_value, save_config, stage_hash, to_json)
+from mindmap.config import (STAGE_DEPENDENCIES, ConfigError, ExperimentConfig, apply_overrides, from_json,
+                            load_config, parse_value, save_config, stage_hash, to_json)
 from mindmap.variants import build_config
 
 
@@ -63,10 +65,17 @@ def test_stage_hash_stable_and_local():
 
 
 def test_hash_is_a_known_constant():
-    # guards against accidental changes to the hashing scheme (which would orphan every cache)
+    """Pinned values: a change to the hashing scheme would orphan every cache and every published row. The mug
+    ones are those of the published Table 1 run (results/paper/runs.csv and its demo manifest's directory)."""
+    from mindmap.sweep import training_stages
     cfg = ExperimentConfig()
-    assert stage_hash(cfg, "demos") == stage_hash(from_json(to_json(cfg)), "demos")
-    assert len(stage_hash(cfg, "demos")) == 12
+    assert {s: stage_hash(cfg, s) for s in STAGE_DEPENDENCIES} == {
+        "demos": "c45121a62d25", "dataset": "b76ac16cfa48", "train": "3eaf126647a9", "eval": "85de0f05bd13"}
+    assert stage_hash(from_json(to_json(cfg)), "eval") == "85de0f05bd13"
+    mug = build_config("mug_in_drawer", "mindmap", 0, "cpu")
+    assert stage_hash(mug, "demos") == "8d583f4cff96" and stage_hash(mug, "dataset") == "a032c7a0e3c3"
+    *_, published = training_stages(mug, (9000,), Path("runs"))
+    assert stage_hash(published, "eval") == "1f880dff2fd7"
 
 
 def test_task_version_remakes_only_that_tasks_caches(monkeypatch):
@@ -105,7 +114,8 @@ def test_a_later_field_at_its_default_leaves_every_stage_hash_as_before():
     cfg = build_config("mug_in_drawer", "privileged_camera", preset="cpu")
     for key in LATER_FIELDS:
         section, name = key.split(".")
-        flipped = not getattr(getattr(cfg, section), name)  # a preset may set the field already
+        value = getattr(getattr(cfg, section), name)  # a preset may set the field already
+        flipped = (not value) if isinstance(value, bool) else value + 1 if isinstance(value, int) else value + 0.01
         changed = replace(cfg, **{section: replace(getattr(cfg, section), **{name: flipped})})
         for stage, parts in STAGE_DEPENDENCIES.items():
             depends = any(p == key or p == section for p in parts)

@@ -76,7 +76,7 @@ CHECKSUM_B = [0.00354, 1.36043, 3.72899, -0.40843]
 
 
 def test_dinov2_matches_onnxruntime(dino):
-    pytest.importorskip("onnxruntime", reason="onnxruntime is not a project dependency")
+    """Our PyTorch port against the ONNX graph it was read from, run by onnxruntime (a test dependency)."""
     spec = importlib.util.spec_from_file_location("verify_dinov2", ROOT / "tools" / "verify_dinov2.py")
     tool = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tool)

@@ -98,7 +98,7 @@ def test_slurm_cluster_without_sbatch_says_how_to_test_locally(monkeypatch):
     pytest.importorskip("submitit", reason="submitit is not installed (pip install -e .[slurm])")
     import shutil
     monkeypatch.setattr(shutil, "which", lambda name: None)
-    with pytest.raises(RuntimeError, match="sbatch not found.*cluster='local'"):
+    with pytest.raises(RuntimeError, match="sbatch not found.*cluster=local"):
         list(SlurmLauncher().run(square, [1]))
 
 

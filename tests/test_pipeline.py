@@ -75,7 +75,7 @@ def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
     # a second invocation finds everything finished and redoes nothing
     before = done_files(tmp_path)
     again = sweep(tmp_path, "--variants", "mindmap", "diffuser_actor", "--seeds", "0")
-    assert again.returncode == 0 and "2 already finished, 0 to do" in again.stdout
+    assert again.returncode == 0 and "2 already finished, 0 to do" in again.stderr
     assert done_files(tmp_path) == before and len(rows(tmp_path)) == 2
 
 
@@ -120,7 +120,7 @@ def test_kill_mid_sweep_then_resume(tmp_path, cache):
     finished = done_files(tmp_path)
     resumed = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=900)
     assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
-    assert "1 already finished, 1 to do" in resumed.stdout
+    assert "1 already finished, 1 to do" in resumed.stderr
     assert [(r["seed"], r["status"]) for r in rows(tmp_path)] == [("0", "ok"), ("1", "ok")]
     after = done_files(tmp_path)
     assert all(after[p] == t for p, t in finished.items())  # nothing finished was redone
@@ -228,3 +228,23 @@ def test_a_run_started_twice_trains_and_evaluates_once(tmp_path, monkeypatch, st
         t.join()
     assert calls == [stage]  # without the lock: [stage, stage]
     assert (pipeline.stage_dir(cfg, tmp_path, stage) / pipeline.DONE).is_file()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("manifest", [True, False])  # False: a demo set finished before manifests existed
+def test_a_damaged_demo_is_named_and_rebuilt_from_its_seed(tmp_path, cache, manifest):
+    from mindmap.checksums import MANIFEST
+    from mindmap.data.demo_file import list_episodes, read_episode
+    from mindmap.errors import CorruptFileError
+    cfg = build_config("cube_stacking", preset="smoke")
+    demos = pipeline.stage_dir(cfg, cache, "demos")
+    if not manifest:
+        (demos / MANIFEST).unlink()
+    victim = list_episodes(demos)[0]
+    intact = victim.read_bytes()
+    victim.write_bytes(intact[:len(intact) // 2])
+    with pytest.raises(CorruptFileError, match=f"{victim}: not a readable demo file"):
+        read_episode(victim)
+    assert pipeline.demos_stage(cfg, cache, progress=False) == demos
+    assert victim.read_bytes() == intact  # the same seed made again: demos replay on one machine
+    assert (demos / MANIFEST).is_file() and (demos / pipeline.DONE).is_file()

@@ -120,15 +120,16 @@ def test_a_finished_row_from_another_config_is_an_error_not_a_skip(tmp_path, cap
     assert "another config (hash 0123456789ab" in capsys.readouterr().err and csv_path.read_text() == before
     same = stage_hash(build_config("cube_stacking", "mindmap", 0, preset="smoke"), "eval")
     append_run(csv_path, run_row("cube_stacking", "mindmap", 0, episodes=2, successes=1, config_hash=same, **times))
-    assert main(run) == 0 and "1 already finished, 0 to do" in capsys.readouterr().out
+    assert main(run) == 0 and "1 already finished, 0 to do" in capsys.readouterr().err
 
 
-def test_a_run_another_sweep_finished_is_reused_with_its_episodes(tmp_path, capsys):
-    """The ablations' mindmap rows are the paper sweep's runs (same config hash): taken, not rerun."""
+def test_a_run_another_sweep_finished_is_reused_only_from_a_directory_named_by_reuse_from(tmp_path, capsys):
+    """The ablations' mindmap rows are the paper sweep's runs (same config hash): taken, not rerun, when
+    --reuse-from names the paper sweep; a results directory beside --out is never read on its own."""
     from mindmap.config import stage_hash
     from mindmap.pipeline import stage_dir
     from mindmap.results import append_run, read_runs, run_row
-    from mindmap.sweep import reuse_published
+    from mindmap.sweep import published_runs, reuse_published
     from mindmap.variants import build_config
     paper, ablations, cache = tmp_path / "results" / "paper", tmp_path / "results" / "ablations", tmp_path / "cache"
     cfg = build_config("cube_stacking", "mindmap", 0, preset="smoke")
@@ -141,16 +142,26 @@ def test_a_run_another_sweep_finished_is_reused_with_its_episodes(tmp_path, caps
     (paper / "episodes" / name).mkdir(parents=True)
     (paper / "episodes" / name / "episodes.csv").write_text("seed,success\n1,1\n2,0\n")
     (paper / "episodes" / name / "config.json").write_text("{}")
-    (tmp_path / "results" / "notes").mkdir()
-    (tmp_path / "results" / "notes" / "runs.csv").write_text("task,variant,seed\n")  # not a runs.csv: skipped
-    assert reuse_published([cfg, other], ablations, cache) == [other]  # seed 1 has no archived episodes
+    published = published_runs([paper], ablations)
+    assert reuse_published([cfg, other], published, ablations, cache) == [other]  # seed 1 has no archived episodes
     assert read_runs(ablations / "runs.csv") == read_runs(paper / "runs.csv")[:1]
     assert (ablations / "episodes" / name / "episodes.csv").read_text() == "seed,success\n1,1\n2,0\n"
-    captured = capsys.readouterr()
-    assert "reused from" in captured.out and "not reusing runs from" in captured.err
+    assert "reused from" in capsys.readouterr().err
     run = ["ablations", "--preset", "smoke", "--tasks", "cube_stacking", "--variants", "mindmap", "--seeds", "0",
-           "--out", str(ablations), "--cache", str(cache)]
-    assert main(run) == 0 and "1 already finished, 0 to do" in capsys.readouterr().out
+           "--cache", str(cache)]
+    assert main(run + ["--out", str(ablations)]) == 0 and "1 already finished, 0 to do" in capsys.readouterr().err
+    # beside paper/, without --reuse-from: nothing is taken from it (--dry-run writes nothing, so plan only)
+    from mindmap.sweep import build_parser
+    args = build_parser().parse_args(run + ["--out", str(tmp_path / "results" / "mine")])
+    assert args.reuse_from == [] and published_runs(args.reuse_from, tmp_path / "results" / "mine") == {}
+    (tmp_path / "results" / "notes").mkdir()
+    (tmp_path / "results" / "notes" / "runs.csv").write_text("task,variant,seed\n")  # not a runs.csv
+    assert main(run + ["--out", str(tmp_path / "x"), "--reuse-from", str(tmp_path / "results" / "notes")]) == 2
+    assert "--reuse-from" in capsys.readouterr().err and not (tmp_path / "x").exists()
+    assert main(run + ["--dry-run", "--reuse-from", str(tmp_path / "nowhere")]) == 2
+    assert "no runs.csv there" in capsys.readouterr().err
+    assert "--reuse-from DIR" in build_parser().format_help() and "no other directory is read" in \
+        " ".join(build_parser().format_help().split())
 
 
 def test_training_history_is_found_from_the_protocols_hashes_when_the_cache_is_gone(tmp_path):
@@ -180,3 +191,19 @@ def test_training_history_is_found_from_the_protocols_hashes_when_the_cache_is_g
     save_config(other, stage_dir(other, cache, "train"))  # with its config.json there, that is what counts
     assert warm_start_iterations(replace(second, train=replace(second.train, init_from=str(
         stage_dir(other, cache, "train") / "best.pt")))) == (1234, True)
+
+
+def test_a_sweep_with_its_cache_elsewhere_gives_the_published_rows_hashes(tmp_path, capsys):
+    """Warm-started stages name the stage before by its directory, not by where the cache lies: published rows
+    (made with --cache runs) match a run whose cache is anywhere else."""
+    import csv
+    with open(Path(__file__).resolve().parent.parent / "results" / "paper" / "runs.csv") as f:
+        published = {(r["task"], r["variant"], r["seed"]): r["config_hash"] for r in csv.DictReader(f)}
+    for cache in ("runs", str(tmp_path / "shared" / "cache"), "../elsewhere"):
+        assert main(["paper", "--preset", "cpu", "--tasks", "mug_in_drawer", "cube_stacking", "--seeds", "1",
+                     "--cache", cache, "--dry-run"]) == 0
+        lines = capsys.readouterr().out.splitlines()[:-1]
+        assert len(lines) == 6
+        for line in lines:
+            task, variant, seed, hashed = line.split()
+            assert hashed == f"hash={published[(task, variant, seed.split('=')[1])]}", (cache, line)

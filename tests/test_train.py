@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from mindmap.policy.synthetic import SyntheticDataset
-from mindmap.train import batch_indices, load_policy, main, make_optimizer, train
+from mindmap.policy.checkpoint import load_policy
+from mindmap.train import batch_indices, main, make_optimizer, train
 from mindmap.variants import build_config
 
 torch.set_num_threads(1)
@@ -110,7 +111,7 @@ def test_optimizer_groups_and_lr_decay():
 def test_checkpoints_and_load_policy(tmp_path, capsys):
     cfg = tiny_cfg(iterations=4, val_every=2)
     summary = run(cfg, tmp_path)
-    assert "trainable parameters" in capsys.readouterr().out
+    assert "trainable parameters" in capsys.readouterr().err
     assert {p.name for p in tmp_path.iterdir()} == {"best.pt", "last.pt", "config.json", "log.csv"}
     assert summary["iterations"] == 4 and summary["num_parameters"] > 0
     policy, loaded = load_policy(tmp_path)

@@ -12,47 +12,10 @@ import argparse
 import sys
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from mindmap.atomic import save_figure  # noqa: E402
-from mindmap.cli import entry_point  # noqa: E402
-from mindmap.config import ConfigError  # noqa: E402
-from mindmap.evaluate import run_episode  # noqa: E402
-from visualize_attention import load_actor  # noqa: E402
-
-
-def project(frame, point) -> tuple[float, float] | None:
-    """World point (3,) -> image (u, v) pixels of `frame` (OpenCV camera), None if behind the camera."""
-    cam = np.linalg.inv(frame.cam_to_world) @ np.append(point, 1.0)
-    if cam[2] <= 0:
-        return None
-    uvw = frame.intrinsics @ cam[:3]
-    return uvw[0] / uvw[2] - 0.5, uvw[1] / uvw[2] - 0.5
-
-
-def draw(rows: list, path: Path, title: str, max_cols: int = 14) -> None:
-    cols = min(max(len(d) for _, d in rows), max_cols)
-    fig, axes = plt.subplots(len(rows), cols, figsize=(max(1.6 * cols, 8), 1.9 * len(rows)), squeeze=False)
-    for r, (label, decisions) in enumerate(rows):
-        for c in range(cols):
-            ax = axes[r, c]
-            ax.axis("off")
-            if c >= len(decisions):
-                continue
-            d = decisions[c]
-            ax.imshow(d["rgb"])
-            uv = project(d["frame"], d["keypose"].pos[0])
-            size = d["rgb"].shape[0]
-            if uv is not None and 0 <= uv[0] < size and 0 <= uv[1] < size:
-                ax.plot(*uv, "o", ms=7, mfc="none", mew=2, color="lime" if d["keypose"].closedness[0] > 0.5 else "red")
-            ax.set_title(f"step {d['step']}", fontsize=7)
-        axes[r, 0].text(-0.1, 0.5, label, transform=axes[r, 0].transAxes, rotation=90, ha="right", va="center", fontsize=8)
-    fig.suptitle(title, fontsize=9)
-    save_figure(fig, path, dpi=100)
+from mindmap.cli import entry_point
+from mindmap.config import ConfigError
+from mindmap.evaluate import checkpoint_config, make_actor, run_episode
+from mindmap.rollout_strip import DecisionLog, draw, project  # noqa: F401  (project: tests use it from here)
 
 
 @entry_point
@@ -67,12 +30,12 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.columns < 1:
         raise ConfigError(f"--columns {args.columns}: expected at least 1 decision per row")
-    cfg, env, actor = load_actor(args.checkpoint, args.overrides, probe=False)
+    cfg = checkpoint_config(args.checkpoint, args.overrides)
+    env, actor = make_actor(cfg, "policy", args.checkpoint, policy_actor=DecisionLog)
     found: dict[bool, tuple] = {}
     try:
         for i in range(args.tries):
             seed = cfg.eval.seed_offset + i
-            actor.decisions = []
             result = run_episode(env, actor, seed, cfg)
             if result.success not in found:
                 reason = "success" if result.success else result.failure_reason

@@ -29,7 +29,7 @@ import torch
 from mindmap.atomic import atomic_write_text
 from mindmap.data.dataset import KeyposeDataset
 from mindmap.policy.geometry import rot6d_to_matrix
-from mindmap.train import load_policy
+from mindmap.policy.checkpoint import load_policy
 
 
 PHASES = ("reach", "grasp", "carry", "release", "look")

@@ -17,13 +17,14 @@ import json
 import os
 import shutil
 import time
-import zlib
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from mindmap import console
 from mindmap.atomic import atomic_write_bytes
+from mindmap.checksums import damaged_files, write_manifest
 from mindmap.config import ExperimentConfig, save_config
 from mindmap.data.demo_file import list_episodes, read_episode, read_seed
 from mindmap.data.tokens import TokenBuilder, history_indices, keypose_arrays, token_feature_dim
@@ -36,21 +37,9 @@ from mindmap.sim import get_task
 FLOAT16_KEYS = ("rgbd_xyz", "rgbd_feat", "mesh_xyz", "mesh_feat", "ext_xyz", "ext_feat")
 
 
-def _crc(path: Path) -> int:
-    return zlib.crc32(path.read_bytes())
-
-
 def is_complete(directory: Path) -> bool:
     """True when the manifest exists and every listed file has its recorded size and crc32."""
-    manifest = directory / "MANIFEST.json"
-    if not manifest.is_file():
-        return False
-    try:
-        entries = json.loads(manifest.read_text())
-        return all((directory / name).is_file() and (directory / name).stat().st_size == size
-                   and _crc(directory / name) == crc for name, (size, crc) in entries.items())
-    except (ValueError, OSError, TypeError):
-        return False
+    return damaged_files(directory) == []
 
 
 def _save_npz(path: Path, arrays: dict) -> None:
@@ -185,7 +174,7 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
         jobs = ((path, partial, pca_path) for path in demo_paths)
         results = in_order(pool, _episode_job, jobs, workers)
         for seed, n_frames, times in tqdm(results, total=len(demo_paths), desc=f"dataset {cfg.task.name}",
-                                          disable=not progress):
+                                          disable=not console.show_progress(progress)):
             episodes.append(seed)
             frames += n_frames
             timings = {k: timings[k] + times[k] for k in TIMINGS}  # CPU seconds summed over workers
@@ -204,8 +193,7 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
             "frames": frames, "wall_s": wall, "frames_per_s": frames / max(wall, 1e-9),
             "timings_s": timings, "pca_fit_s": fit_s, "workers": workers, "external_camera": cfg.model.external_camera}
     (partial / "meta.json").write_text(json.dumps(meta, indent=2))
-    manifest = {p.name: (p.stat().st_size, _crc(p)) for p in sorted(partial.iterdir()) if p.is_file()}
-    (partial / "MANIFEST.json").write_text(json.dumps(manifest, indent=1))
+    write_manifest(partial)
     os.replace(partial, out_dir)
     return out_dir
 

@@ -22,11 +22,14 @@ plus one whenever a keypose is reached. Optional /keyposes/phase (K,) strings la
 """
 from __future__ import annotations
 
-import os
+import io
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
+
+from mindmap.atomic import atomic_write_bytes
+from mindmap.errors import CorruptFileError
 
 SCHEMA_VERSION = 1
 CAMERA_FIELDS = ("rgb", "depth", "intrinsics", "cam_to_world", "robot_mask", "cue_mask")
@@ -130,12 +133,13 @@ def _write_camera(group, series: CameraSeries) -> None:
 
 
 def write_episode(path: str | Path, ep: Episode) -> Path:
-    """Write `ep` to `path` atomically (a .tmp file renamed into place: readers never see half a file)."""
+    """Write `ep` to `path` atomically. The HDF5 file is built in memory and written by atomic_write_bytes, so
+    a full disk is an OSError with nothing left behind (HDF5 writing to a full disk itself can crash)."""
     import h5py
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with h5py.File(tmp, "w") as f:
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as f:
         f.attrs.update(task=ep.task, seed=int(ep.seed), success=bool(ep.success), num_eef=int(ep.num_eef),
                        has_head=bool(ep.has_head), schema_version=SCHEMA_VERSION)
         _write_camera(f.create_group("ego"), ep.ego)
@@ -155,7 +159,7 @@ def write_episode(path: str | Path, ep: Episode) -> Path:
         kp["reached_frame"] = np.asarray(ep.reached_frame, np.int64)
         if ep.kp_phase:
             kp["phase"] = np.array(ep.kp_phase, dtype=h5py.string_dtype())
-    os.replace(tmp, path)
+    atomic_write_bytes(path, buffer.getvalue())
     return path
 
 
@@ -171,6 +175,17 @@ def read_seed(path: str | Path) -> int:
 
 
 def read_episode(path: str | Path) -> Episode:
+    """The episode in `path`; CorruptFileError naming the file when it cannot be read."""
+    try:
+        return _read_episode(path)
+    except (OSError, KeyError, ValueError) as err:
+        if isinstance(err, CorruptFileError):
+            raise
+        raise CorruptFileError(f"{path}: not a readable demo file ({type(err).__name__}: {str(err)[:200]}); "
+                               "delete it and rerun: the demos stage rebuilds a missing seed") from None
+
+
+def _read_episode(path: str | Path) -> Episode:
     import h5py
     with h5py.File(path, "r") as f:
         version = int(f.attrs["schema_version"])

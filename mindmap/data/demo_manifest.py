@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mindmap.cli import add_verbosity_arguments, apply_verbosity
 from mindmap.atomic import atomic_write_csv
 from mindmap.data.demo_file import CAMERA_FIELDS, list_episodes, read_episode
 from mindmap.demos import load_skipped
@@ -122,7 +123,9 @@ def main(argv: list[str] | None = None) -> int:
     compare = sub.add_parser("compare", help="seeds whose rows differ between two manifests")
     compare.add_argument("old", type=Path)
     compare.add_argument("new", type=Path)
+    add_verbosity_arguments(parser)
     args = parser.parse_args(argv)
+    apply_verbosity(args)
     try:
         if args.command == "write":
             rows = manifest_rows(args.demos)

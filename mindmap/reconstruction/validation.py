@@ -27,9 +27,13 @@ def check_depth(depth) -> np.ndarray:
 
 
 def check_rgb(rgb, shape: tuple[int, int]) -> np.ndarray:
+    """(H,W,3) uint8 with (H,W) the depth image's `shape`; a size mismatch names both images."""
     rgb = _array("rgb", rgb)
-    if rgb.shape != (*shape, 3):
-        raise ValueError(f"rgb: expected shape {(*shape, 3)} matching depth, got {rgb.shape}")
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"rgb: expected shape (H, W, 3), got {rgb.shape}")
+    if rgb.shape[:2] != shape:
+        raise ValueError(f"depth and rgb differ in size: depth {shape}, rgb {rgb.shape}; expected depth (H, W) "
+                         "and rgb (H, W, 3) of the same image")
     if rgb.dtype != np.uint8:
         raise ValueError(f"rgb: expected dtype uint8, got {rgb.dtype}")
     return np.ascontiguousarray(rgb)

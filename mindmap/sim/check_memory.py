@@ -18,6 +18,8 @@ import json
 import sys
 from pathlib import Path
 
+from mindmap.cli import add_verbosity_arguments, apply_verbosity
+from mindmap import console
 from mindmap.atomic import atomic_write_csv, atomic_write_text
 
 
@@ -37,7 +39,7 @@ def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=(
     env = spec.make_env(cfg)
     rows = []
     try:
-        for i in tqdm(range(episodes), desc=f"memory {task}", disable=not progress):
+        for i in tqdm(range(episodes), desc=f"memory {task}", disable=not console.show_progress(progress)):
             seed = seed_offset + i
             env.reset(seed)
             decided = [False]
@@ -88,7 +90,7 @@ def expert_success(task: str, episodes: int = 100, seed_offset: int = 0,
     env = spec.make_env(cfg)
     reasons, steps = Counter(), []
     try:
-        for i in tqdm(range(episodes), desc=f"expert {task}", disable=not progress):
+        for i in tqdm(range(episodes), desc=f"expert {task}", disable=not console.show_progress(progress)):
             env.reset(seed_offset + i)
             rec = run_expert_episode(env, spec.make_expert(env), cfg, record=False)
             reasons[rec.failure_reason or "success"] += 1
@@ -114,7 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--image-size", type=int, default=128)
     parser.add_argument("--out", default="results/memory_check")
     parser.add_argument("--success-only", action="store_true", help="only the expert success rate (no rendering)")
+    add_verbosity_arguments(parser)
     args = parser.parse_args(argv)
+    apply_verbosity(args)
     from mindmap.registry import RegistryError
     from mindmap.sim import get_task
     try:

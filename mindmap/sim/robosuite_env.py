@@ -54,7 +54,10 @@ import sys
 
 import numpy as np
 
+from mindmap.console import import_robosuite
 from mindmap.sim.api import CameraFrame, Keypose, TaskSpec
+
+import_robosuite()  # first, so later robosuite imports find it loaded and its notices held back
 
 _WARMED_ROBOTS: set[str] = set()
 _GL_CREATED = False

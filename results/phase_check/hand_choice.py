@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from mindmap.data.dataset import KeyposeDataset
-from mindmap.train import load_policy
+from mindmap.policy.checkpoint import load_policy
 
 ARMS = ("right", "left")
 

@@ -15,7 +15,7 @@ from mindmap.data.dataset import KeyposeDataset
 from mindmap.data.demo_file import read_episode
 from mindmap.data.tokens import robot_cells
 from mindmap.reproducible import reproducible_numerics
-from mindmap.train import load_policy
+from mindmap.policy.checkpoint import load_policy
 
 
 def main(checkpoint: Path, dataset: Path, demos: Path, samples: int = 96) -> None:

@@ -12,7 +12,7 @@ import torch
 
 from mindmap.data.dataset import KeyposeDataset
 from mindmap.sim.humanoid.gr1 import ARMS, GRASP_YAW, palm_normal
-from mindmap.train import load_policy
+from mindmap.policy.checkpoint import load_policy
 
 spec = importlib.util.spec_from_file_location("sc", "tools/sampler_check.py")
 sc = importlib.util.module_from_spec(spec)

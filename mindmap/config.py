@@ -75,8 +75,8 @@ class TaskConfig:
 
     SECTION: ClassVar[str] = "task"
     RANGES: ClassVar[dict] = {"num_demos": count(1), "demo_seed_offset": count(0), "image_size": count(8),
-                                "record_every": count(1), "max_steps": count(1), "keypose_timeout": count(1),
-                                "grasp_depth": Range(-0.1, 0.1)}
+                             "record_every": count(1), "max_steps": count(1), "keypose_timeout": count(1),
+                             "grasp_depth": Range(-0.1, 0.1)}
 
     def __post_init__(self):
         check_ranges(self)
@@ -99,8 +99,8 @@ class ReconstructionConfig:
 
     SECTION: ClassVar[str] = "reconstruction"
     RANGES: ClassVar[dict] = {"voxel_size": Range(0, 1, low_open=True), "truncation_voxels": count(1),
-                                "blend_alpha": OPEN_FRACTION, "depth_min": Range(0), "depth_max": POSITIVE,
-                                "num_vertices": count(1), "sample_stride": count(1)}
+                             "blend_alpha": OPEN_FRACTION, "depth_min": Range(0), "depth_max": POSITIVE,
+                             "num_vertices": count(1), "sample_stride": count(1)}
 
     def __post_init__(self):
         check_ranges(self)
@@ -140,8 +140,8 @@ class ModelConfig:
 
     SECTION: ClassVar[str] = "model"
     RANGES: ClassVar[dict] = {"external_grid_scale": count(1), "embedding_dim": count(1), "num_heads": count(1),
-                                "history": count(1), "num_history_layers": count(0), "num_cross_layers": count(0),
-                                "num_self_layers": count(0), "fps_ratio": OPEN_FRACTION, "num_branch_layers": count(0)}
+                             "history": count(1), "num_history_layers": count(0), "num_cross_layers": count(0),
+                             "num_self_layers": count(0), "fps_ratio": OPEN_FRACTION, "num_branch_layers": count(0)}
 
     def __post_init__(self):
         check_ranges(self)
@@ -183,8 +183,8 @@ class TrainConfig:
 
     SECTION: ClassVar[str] = "train"
     RANGES: ClassVar[dict] = {"iterations": count(1), "batch_size": count(1), "lr": POSITIVE, "weight_decay": Range(0),
-                                "lr_decay_fraction": FRACTION, "lr_final_scale": FRACTION, "val_every": count(1),
-                                "val_fraction": Range(0, 0.9), "num_threads": count(1)}
+                             "lr_decay_fraction": FRACTION, "lr_final_scale": FRACTION, "val_every": count(1),
+                             "val_fraction": Range(0, 0.9), "num_threads": count(1)}
 
     def __post_init__(self):
         check_ranges(self)
@@ -199,7 +199,7 @@ class EvalConfig:
 
     SECTION: ClassVar[str] = "eval"
     RANGES: ClassVar[dict] = {"episodes": count(1), "seed_offset": count(0), "integrate_every": count(1),
-                                "max_steps": count(1)}
+                             "max_steps": count(1)}
 
     def __post_init__(self):
         check_ranges(self)

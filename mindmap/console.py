@@ -53,5 +53,6 @@ def import_robosuite():
     """robosuite, imported without its start-up notices, its console log at ERROR unless verbose."""
     with quiet_import():
         import robosuite
+        import robosuite.wrappers  # noqa: F401  imported later by camera_utils; it prints the gymnasium notice
     logging.getLogger("robosuite_logs").setLevel(logging.INFO if verbosity() >= VERBOSE else logging.ERROR)
     return robosuite

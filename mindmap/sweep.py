@@ -22,11 +22,13 @@ from typing import Mapping
 
 from mindmap import console
 from mindmap.cli import add_config_arguments, entry_point, load_imports
-from mindmap.launchers import make_launcher
 from mindmap.config import ConfigError, ExperimentConfig, load_config, stage_hash, to_json
+from mindmap.launchers import make_launcher
 from mindmap.variants import TASK_WARM_START_ITERATIONS, WARM_START_ITERATIONS, build_config, warm_start_schedule
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+SWEEP_KEYS = {"variants": (str, "names", ["mindmap"]), "tasks": (str, "names", ["mug_in_drawer"]),
+              "seeds": (int, "whole numbers", [0, 1, 2])}  # key: (item type, in words, an example)
 
 
 def load_sweep(name_or_path: str) -> dict:
@@ -47,13 +49,12 @@ def load_sweep(name_or_path: str) -> dict:
     missing = {"variants", "tasks", "seeds"} - set(data)
     if missing:
         raise ConfigError(f"sweep file {path}: missing keys {sorted(missing)}")
-    for key, kind in (("variants", str), ("tasks", str), ("seeds", int)):
+    for key, (kind, what, example) in SWEEP_KEYS.items():
         value = data[key]
         if not isinstance(value, list) or not value or not all(isinstance(v, kind) and not isinstance(v, bool)
                                                                for v in value):
             raise ConfigError(f"sweep file {path}: {key!r} is {json.dumps(value)}; expected a non-empty list of "
-                              f"{'names' if kind is str else 'whole numbers'}, e.g. "
-                              f"{json.dumps(['mindmap'] if key == 'variants' else ['mug_in_drawer'] if key == 'tasks' else [0, 1, 2])}")
+                              f"{what}, e.g. {json.dumps(example)}")
     return {"name": path.stem, **data}
 
 

@@ -55,7 +55,12 @@ def test_the_console_holds_back_robosuite_notices_and_honours_quiet_and_tqdm_dis
 @pytest.mark.slow
 def test_the_shipped_checkpoints_evaluate_a_short_episode_side_by_side(tmp_path):
     from mindmap.pretrained import main
-    assert main(["--episodes", "1", "--max-steps", "30", "--jobs", "1", "--out", str(tmp_path), "-q"]) == 0
+    result = subprocess.run([sys.executable, "-m", "mindmap.pretrained", "--episodes", "1", "--max-steps", "30",
+                             "--jobs", "1", "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "policy" in result.stdout and "mindmap " in result.stdout and "diffuser_actor " in result.stdout
+    for noise in ("[robosuite", "gymnasium", "mink"):  # rendering imports more of robosuite: still quiet
+        assert noise not in result.stderr, result.stderr
     for variant in ("mindmap", "diffuser_actor"):
         lines = (tmp_path / variant / "episodes.csv").read_text().splitlines()
         assert lines[0].startswith("seed,success") and lines[1].startswith("1000000,")

@@ -184,6 +184,7 @@ def test_parallel_runs_of_one_task_build_its_shared_demos_once(tmp_path, monkeyp
     def slow_generate(cfg, out, progress=True):
         calls.append(out)
         time.sleep(0.3)  # long enough for the other thread to arrive before DONE.json exists
+        return []  # the demo files made: none here
 
     monkeypatch.setattr(mindmap.demos, "generate_demos", slow_generate)
     cfg = build_config("cube_stacking", preset="smoke")
@@ -207,6 +208,8 @@ def test_a_run_started_twice_trains_and_evaluates_once(tmp_path, monkeypatch, st
     def slow(*args, **kwargs):  # a stand-in stage: long enough for the other thread to arrive first
         calls.append(stage)
         time.sleep(0.3)
+        if stage == "train":
+            (Path(args[3]) / "best.pt").touch()  # train(cfg, train_set, val_set, out_dir, ...) leaves a checkpoint
         return [] if stage == "eval" else {}
 
     cfg = build_config("cube_stacking", preset="smoke")

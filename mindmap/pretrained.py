@@ -23,6 +23,10 @@ from mindmap.errors import ConfigError
 
 PRETRAINED_DIR = Path(__file__).resolve().parent.parent / "pretrained"
 POLICIES = ("mug_in_drawer-mindmap-s0", "mug_in_drawer-diffuser_actor-s0")  # with the map first
+REASONS = {"wrong_target": "the mug went into the other drawer (the one holding no mugs: memory had to rule it out)",
+           "dropped_object": "the mug fell from the gripper before it reached a drawer",
+           "not_picked": "the mug was never lifted", "still_held": "the episode ended with the mug in the gripper",
+           "toppled": "the mug is in the right drawer but lying on its side", "timeout": "the step cap came first"}
 
 
 def evaluate_pretrained(job: tuple[str, int, str, int]) -> dict:
@@ -68,8 +72,8 @@ def summary(rows: list[dict], wall_s: float, jobs: int) -> str:
     for row in rows:
         failures = ", ".join(f"{k} {v}" for k, v in row["failures"].items()) or "none"
         lines.append(f"{row['variant']:16s} {row['successes']:>4d}/{row['episodes']:<4d}   {failures}")
-    lines.append("")
-    lines.append("wrong_target: the mug went into the other drawer, the one the policy had to remember was wrong.")
+    seen = sorted({reason for row in rows for reason in row["failures"]})
+    lines += [""] + [f"{reason}: {REASONS[reason]}" for reason in seen if reason in REASONS]
     return "\n".join(lines)
 
 

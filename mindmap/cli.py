@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
 import sys
 import traceback
 from typing import Callable
@@ -54,6 +55,9 @@ def entry_point(main: Callable[..., int]) -> Callable[..., int]:
         except USAGE_ERRORS as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
+        except BrokenPipeError:  # the reader went away (`| head`): stop quietly, as a Unix tool does
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 1
         except OSError as err:
             if console.verbosity() >= console.VERBOSE:
                 traceback.print_exc()

@@ -192,7 +192,7 @@ class SlurmLauncher:
 
     def make_executor(self):
         """The configured submitit executor (exposed so a user can inspect or tweak it)."""
-        submitit = _import_submitit()
+        submitit = _import_submitit()  # ImportError with the install command first
         try:
             self.preflight()
         except ValueError as err:

@@ -21,8 +21,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mindmap.cli import add_verbosity_arguments, apply_verbosity
 from mindmap.atomic import atomic_write_text, csv_text, exclusive_lock, save_figure
+from mindmap.cli import add_verbosity_arguments, apply_verbosity
 
 COLUMNS = ("task", "variant", "seed", "episodes", "successes", "success_rate", "train_time_s",
            "eval_time_s", "config_hash", "git_commit", "status", "error")

@@ -66,3 +66,15 @@ def test_the_shipped_checkpoints_evaluate_a_short_episode_side_by_side(tmp_path)
         assert lines[0].startswith("seed,success") and lines[1].startswith("1000000,")
     assert (tmp_path / "mindmap_rollout.png").stat().st_size > 1000
     assert main(["--episodes", "0"]) == 2
+
+
+def test_console_scripts_are_installed_and_match_python_m():
+    from importlib.metadata import entry_points
+    scripts = {e.name: e for e in entry_points(group="console_scripts") if e.name.startswith("mindmap-")}
+    assert {"mindmap-sweep", "mindmap-train", "mindmap-evaluate", "mindmap-pretrained"} <= set(scripts)
+    for name, entry in scripts.items():
+        module = __import__(entry.module, fromlist=["main"])
+        assert entry.load() is module.main and entry.module == f"mindmap.{name.removeprefix('mindmap-')}"
+    result = subprocess.run([str(Path(sys.executable).parent / "mindmap-sweep"), "ablations", "--dry-run", "-q"],
+                            capture_output=True, text=True)
+    assert result.returncode == 0 and result.stdout.strip().endswith("24 runs (ablations, preset cpu)")

@@ -637,9 +637,7 @@ def test_swap_test_sees_the_expert_follow_the_colour():
 # ---------------------------------------------------------------- tools/rollout_strip.py
 
 def _rollout_strip():
-    sys.path.insert(0, str(ROOT / "tools"))  # it imports its sibling visualize_attention
-    tool = load_tool("rollout_strip")
-    return tool
+    return load_tool("rollout_strip")
 
 
 def test_rollout_strip_projects_world_points_with_opencv_axes(tmp_path):

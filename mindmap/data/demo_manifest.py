@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mindmap.cli import add_verbosity_arguments, apply_verbosity
 from mindmap.atomic import atomic_write_csv
+from mindmap.cli import add_verbosity_arguments, apply_verbosity
 from mindmap.data.demo_file import CAMERA_FIELDS, list_episodes, read_episode
 from mindmap.demos import load_skipped
 

@@ -18,9 +18,9 @@ import json
 import sys
 from pathlib import Path
 
-from mindmap.cli import add_verbosity_arguments, apply_verbosity
 from mindmap import console
 from mindmap.atomic import atomic_write_csv, atomic_write_text
+from mindmap.cli import add_verbosity_arguments, apply_verbosity
 
 
 def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=("transport",),

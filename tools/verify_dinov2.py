@@ -5,8 +5,8 @@
 Compares the backbone's final-norm patch tokens (ONNX tensor `/backbone/layernorm/Add_1_output_0`
 minus its cls token, exposed as an extra graph output) with `ViTS14` on the same normalised
 input; prints the max abs diff per input size. The graph's spatial input dims are relaxed so
-sizes other than 224 can be checked. onnxruntime is NOT a project dependency: install it by hand
-(`pip install onnxruntime`); without it this tool says so and exits 0.
+sizes other than 224 can be checked. onnxruntime is a test dependency (`pip install -e .[test]`), not a
+runtime one; without it this tool says so and exits 0.
 """
 from __future__ import annotations
 

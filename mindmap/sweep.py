@@ -27,6 +27,7 @@ from mindmap.launchers import make_launcher
 from mindmap.variants import TASK_WARM_START_ITERATIONS, WARM_START_ITERATIONS, build_config, warm_start_schedule
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+PUBLISHED_DIR = Path(__file__).resolve().parent.parent / "results"  # the committed tables
 SWEEP_KEYS = {"variants": (str, "names", ["mindmap"]), "tasks": (str, "names", ["mug_in_drawer"]),
               "seeds": (int, "whole numbers", [0, 1, 2])}  # key: (item type, in words, an example)
 
@@ -164,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="train each run in stages, as the published cpu tables: the preset's iterations, then "
                              "each ITERATIONS more warm-started from the stage before (the row is the last stage); "
                              f"default per preset and task ({_schedules_help()}), 0 = one stage")
+    parser.add_argument("--allow-dirty", action="store_true",
+                        help="write into a published table (under the repository's results/) although tracked code "
+                             "has uncommitted changes; refused without it, since its rows could not be rebuilt")
     parser.add_argument("--dry-run", action="store_true", help="print one line per run and exit without work")
     return parser
 
@@ -251,7 +255,11 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
             earlier: dict[str, tuple[str, ...]], launcher) -> int:
     from mindmap import pipeline, results  # heavy imports only when real work starts
     from mindmap.data.demo_manifest import archive_manifest
-    pipeline.loaded_commit()  # rows this process writes (failed runs included) carry the tree as it starts
+    commit = pipeline.loaded_commit()  # rows this process writes (failed runs included) carry the tree as it starts
+    out = args.out or default_out_dir(sweep["name"], args.preset, args.cache)
+    if commit.endswith("-dirty") and not args.allow_dirty and PUBLISHED_DIR in Path(out).resolve().parents:
+        raise ConfigError(f"--out {out} is a published table and the code has uncommitted changes ({commit}): "
+                          "commit them first (its rows name the commit they ran), or pass --allow-dirty")
     try:
         launcher.preflight()  # e.g. no sbatch on this machine: exit 2 before --out exists
     except ValueError as err:
@@ -261,7 +269,6 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args: argparse.Namespa
         onnx_path()  # its weights come in a wheel pip does not install with the project: say so before any work
     sweep_name = sweep["name"]
     variants, tasks = _unique([c.variant for c in configs]), _unique([c.task.name for c in configs])
-    out = args.out or default_out_dir(sweep_name, args.preset, args.cache)
     csv_path = out / "runs.csv"
     done = results.finished_keys(csv_path)
     check_same_configs(configs, done, csv_path)

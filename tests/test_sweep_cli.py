@@ -207,3 +207,18 @@ def test_a_sweep_with_its_cache_elsewhere_gives_the_published_rows_hashes(tmp_pa
         for line in lines:
             task, variant, seed, hashed = line.split()
             assert hashed == f"hash={published[(task, variant, seed.split('=')[1])]}", (cache, line)
+
+
+def test_a_published_table_refuses_rows_from_uncommitted_code(tmp_path, monkeypatch, capsys):
+    from mindmap import pipeline
+    from mindmap.sweep import PUBLISHED_DIR
+    monkeypatch.setattr(pipeline, "loaded_commit", lambda: "abc1234-dirty")
+    run = ["ablations", "--preset", "smoke", "--seeds", "0", "--cache", str(tmp_path / "cache")]
+    target = PUBLISHED_DIR / "not-a-table-test"
+    assert main(run + ["--out", str(target)]) == 2 and not target.exists()
+    assert "published table and the code has uncommitted changes (abc1234-dirty)" in capsys.readouterr().err
+    monkeypatch.setenv("PATH", "")  # both runs below stop at the next check (no sbatch), past the dirty one
+    for extra in (["--out", str(target), "--allow-dirty"], ["--out", str(tmp_path / "mine")]):
+        assert main(run + extra + ["--launcher", "slurm"]) == 2
+        assert "sbatch not found" in capsys.readouterr().err
+    assert not target.exists()

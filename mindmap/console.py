@@ -23,7 +23,11 @@ def verbosity() -> int:
 
 def set_verbosity(level: int) -> None:
     os.environ[VERBOSITY_ENV] = str(level)
-    logging.getLogger("robosuite_logs").setLevel(logging.INFO if level >= VERBOSE else logging.ERROR)
+    _set_robosuite_log_level()
+
+
+def _set_robosuite_log_level() -> None:
+    logging.getLogger("robosuite_logs").setLevel(logging.INFO if verbosity() >= VERBOSE else logging.ERROR)
 
 
 def info(message: str) -> None:
@@ -54,5 +58,5 @@ def import_robosuite():
     with quiet_import():
         import robosuite
         import robosuite.wrappers  # noqa: F401  imported later by camera_utils; it prints the gymnasium notice
-    logging.getLogger("robosuite_logs").setLevel(logging.INFO if verbosity() >= VERBOSE else logging.ERROR)
+    _set_robosuite_log_level()
     return robosuite

@@ -89,10 +89,10 @@ def main(argv: list[str] | None = None) -> int:
     add_verbosity_arguments(parser)
     args = parser.parse_args(argv)
     apply_verbosity(args)
-    for flag, value in (("--episodes", args.episodes), ("--jobs", args.jobs), ("--max-steps", args.max_steps + 1)):
-        if value < 1:
-            raise ConfigError(f"{flag} {value if flag != '--max-steps' else args.max_steps}: expected a whole "
-                              f"number >= {0 if flag == '--max-steps' else 1}")
+    for flag, value, least in (("--episodes", args.episodes, 1), ("--jobs", args.jobs, 1),
+                               ("--max-steps", args.max_steps, 0)):
+        if value < least:
+            raise ConfigError(f"{flag} {value}: expected a whole number >= {least}")
     checkpoints = [args.dir / name for name in POLICIES]
     for checkpoint in checkpoints:
         if not (checkpoint / "best.pt").is_file():

@@ -179,8 +179,6 @@ def read_episode(path: str | Path) -> Episode:
     try:
         return _read_episode(path)
     except (OSError, KeyError, ValueError) as err:
-        if isinstance(err, CorruptFileError):
-            raise
         raise CorruptFileError(f"{path}: not a readable demo file ({type(err).__name__}: {str(err)[:200]}); "
                                "delete it and rerun: the demos stage rebuilds a missing seed") from None
 

@@ -48,19 +48,6 @@ def atomic_write_csv(path: str | Path, fieldnames, rows) -> None:
     atomic_write_text(path, csv_text(fieldnames, rows))
 
 
-def save_figure(fig, path: str | Path, dpi: float | None = None) -> Path:
-    """Lay out a matplotlib figure, write it as PNG to `path` atomically (parent dirs made), close it."""
-    import matplotlib.pyplot as plt  # only callers that already use matplotlib get here
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi)
-    plt.close(fig)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(path, buffer.getvalue())
-    return path
-
-
 def _fsync_dir(directory: Path) -> None:
     with contextlib.suppress(OSError):  # not supported on every platform / file system
         fd = os.open(directory, os.O_RDONLY)
@@ -68,27 +55,3 @@ def _fsync_dir(directory: Path) -> None:
             os.fsync(fd)
         finally:
             os.close(fd)
-
-
-@contextlib.contextmanager
-def exclusive_lock(path: str | Path):
-    """Hold an exclusive advisory lock on the file `path` (created if missing) while the block runs.
-
-    Where locking is unsupported (Windows, some NFS mounts) this degrades to no lock rather than failing
-    the caller. Yields whether the lock is held.
-    """
-    try:
-        import fcntl
-    except ImportError:
-        yield False
-        return
-    with open(path, "a") as lock:
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-        except OSError:
-            yield False
-            return
-        try:
-            yield True
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)

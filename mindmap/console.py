@@ -54,7 +54,10 @@ def quiet_import():
 
 
 def import_robosuite():
-    """robosuite, imported without its start-up notices, its console log at ERROR unless verbose."""
+    """robosuite, imported headless (EGL) and without its start-up notices, its console log at ERROR unless verbose."""
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede any mujoco import
+    if os.environ.get("CUDA_VISIBLE_DEVICES") == "":  # "no GPU" (set by submitit jobs): robosuite's EGL does int("")
+        del os.environ["CUDA_VISIBLE_DEVICES"]
     with quiet_import():
         import robosuite
         import robosuite.wrappers  # noqa: F401  imported later by camera_utils; it prints the gymnasium notice

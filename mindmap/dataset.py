@@ -31,7 +31,8 @@ def main(argv=None) -> int:
     from mindmap.variants import build_config
     cfg = build_config(task=args.task, variant=args.variant, preset=args.preset, overrides=args.overrides)
     from mindmap import pipeline
-    from mindmap.data.builder import build_dataset, load_meta
+    from mindmap.data.dataset import load_meta
+    from mindmap.stages.dataset import build_dataset
     demos = args.demos or pipeline.demos_stage(cfg, args.cache)
     out = build_dataset(cfg, demos, args.out or pipeline.stage_dir(cfg, args.cache, "dataset"))
     meta = load_meta(out)

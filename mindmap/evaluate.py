@@ -1,7 +1,6 @@
-"""Closed-loop evaluation: a fresh FeatureTSDF per episode, the policy picks each next keypose, the
-same keypose executor as the experts moves the robot.
+"""Closed-loop evaluation of a checkpoint, the scripted expert or an idle robot.
 
-    python -m mindmap.evaluate --task cube_stacking --checkpoint runs/checkpoints/<dir> --episodes 50
+    python -m mindmap.evaluate --task cube_stacking --checkpoint runs/train/<dir> --episodes 50
     python -m mindmap.evaluate --task cube_stacking --actor expert --episodes 20 --preset smoke
 
 Actors: `policy` (a checkpoint), `expert` (the scripted expert, checks the harness and the task),
@@ -10,250 +9,13 @@ Actors: `policy` (a checkpoint), `expert` (the scripted expert, checks the harne
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
-import time
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import numpy as np
-import torch
-from tqdm import tqdm
-
-from mindmap import console
-from mindmap.atomic import atomic_write_csv
 from mindmap.cli import add_config_arguments, entry_point, load_imports
-from mindmap.config import ConfigError, ExperimentConfig, apply_overrides, load_config
-from mindmap.sim import get_task
-from mindmap.sim.api import Keypose
-
-
-@dataclass
-class EpisodeResult:
-    seed: int
-    success: bool
-    steps: int
-    decisions: int
-    wall_s: float
-    failure_reason: str
-
-
-class IdleActor:
-    """Commands the start pose forever: no perception, no memory. Any success would be a harness bug."""
-
-    def __init__(self, env):
-        self.env = env
-
-    def reset(self, seed):
-        self.start = self.env.robot_state()
-
-    def on_step(self, step):
-        pass
-
-    def choose_next(self):
-        return self.start
-
-
-class ExpertActor:
-    def __init__(self, env):
-        self.env = env
-
-    def reset(self, seed):
-        self.expert = get_task(self.env.spec.name).make_expert(self.env)
-
-    def on_step(self, step):
-        pass
-
-    def choose_next(self):
-        return self.expert.next_keypose()
-
-
-class PolicyActor:
-    """Integrates ego frames into the episode's map and samples keyposes from a trained policy.
-
-    A policy without reconstruction tokens (model.inputs "rgbd") sees only the frame at each
-    decision, so only that frame is rendered and featurized (the map would be unused).
-    """
-
-    def __init__(self, env, cfg: ExperimentConfig, policy, pca=None):
-        from mindmap.data.tokens import TokenBuilder
-        from mindmap.policy.model import token_streams
-        self.env, self.cfg, self.policy = env, cfg, policy
-        self.tokens = TokenBuilder(cfg, env.spec, pca)
-        self.generator = torch.Generator()
-        self.streams = token_streams(cfg.model)  # build only what the policy reads: mesh extraction is costly
-        self.uses_memory = "mesh" in self.streams
-
-    def reset(self, seed):
-        # noise and token sampling depend on (run seed, episode seed) only: a resumed evaluation
-        # reproduces the episodes an uninterrupted one would have run
-        self.generator.manual_seed(int(np.random.SeedSequence([self.cfg.seed, seed]).generate_state(1)[0]))
-        self.tokens.reset()
-        self.rng = np.random.default_rng([seed, 0])
-        self.history = [self.env.robot_state()]   # keypose 0 is the start pose, as in the demos
-        self.latest, self.latest_step = None, -1
-        self.on_step(0)
-
-    def on_step(self, step):
-        if self.uses_memory and step % self.cfg.eval.integrate_every == 0:
-            self._observe(step)
-
-    def _observe(self, step):
-        frame = self.env.render_ego()
-        feats = self.tokens.features(frame.rgb[None])[0]
-        if self.uses_memory:
-            self.tokens.integrate(frame.rgb, frame.depth, frame.intrinsics, frame.cam_to_world, frame.robot_mask, feats)
-        self.latest, self.latest_step = (frame, feats), step
-
-    def _batch(self) -> dict:
-        from mindmap.data.tokens import keypose_arrays
-        frame, feats = self.latest
-        streams = {}
-        if "rgbd" in self.streams:
-            streams["rgbd"] = self.tokens.camera_tokens(frame.depth, frame.intrinsics, frame.cam_to_world, feats)
-        if self.uses_memory:
-            streams["mesh"] = self.tokens.mesh_tokens(self.rng)
-        if "ext" in self.streams:
-            streams["ext"] = self.external_stream()
-        batch = {}
-        for name, (xyz, feat, mask) in streams.items():
-            batch.update({f"{name}_xyz": xyz, f"{name}_feat": feat, f"{name}_mask": mask})
-        k = self.cfg.model.history
-        recent = ([self.history[0]] * k + self.history)[-k:]   # pad by repeating the oldest
-        hist = keypose_arrays(np.stack([h.pos for h in recent]), np.stack([h.quat for h in recent]),
-                              np.stack([h.closedness for h in recent]), np.array([h.head_yaw for h in recent]))
-        batch.update({f"history_{key}": value for key, value in hist.items()})
-        return {key: torch.as_tensor(np.asarray(v, dtype=bool if key.endswith("mask") else np.float32))[None]
-                for key, v in batch.items()}
-
-    def external_stream(self) -> tuple:
-        """(xyz, features, mask) tokens of the privileged external camera's view now."""
-        ext = self.env.render_external()
-        return self.tokens.external_tokens(ext.rgb, ext.depth, ext.intrinsics, ext.cam_to_world, ext.robot_mask)
-
-    def choose_next(self):
-        if self.latest_step != self.env.steps:  # the demos also record a frame whenever a keypose ends
-            self._observe(self.env.steps)
-        with torch.inference_mode():
-            out = self.policy.sample(self._batch(), generator=self.generator, sampler=self.cfg.diffusion.sampler,
-                                     steps=self.cfg.diffusion.inference_steps)  # the eval config's, not the checkpoint's
-        keypose = Keypose(pos=out["pos"][0].numpy().astype(np.float64), quat=out["quat"][0].numpy().astype(np.float64),
-                          closedness=(out["closedness"][0].numpy() > 0.5).astype(np.float64),
-                          head_yaw=float(out["head_yaw"][0]) if self.env.spec.has_head else 0.0)
-        self.history.append(keypose)
-        return keypose
-
-
-def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
-    """One closed-loop episode: decide, execute to the keypose (or the timeout), repeat until success,
-    the actor gives up (None), or the step cap."""
-    from mindmap.sim.executor import execute_keypose
-    start = time.perf_counter()
-    env.reset(seed)
-    actor.reset(seed)
-    steps = decisions = 0
-    success = False
-    while steps < cfg.eval.max_steps:
-        target = actor.choose_next()
-        if target is None:
-            break
-        decisions += 1
-        budget = min(cfg.task.keypose_timeout, cfg.eval.max_steps - steps)
-        used = execute_keypose(env, target, budget, on_step=actor.on_step)  # on_step gets env.steps
-        if used == 0:  # an already-reached target still costs a step: a repeated pose cannot loop forever
-            env.step_toward(target)
-            actor.on_step(env.steps)
-            used = 1
-        steps += used
-        if env.success():
-            success = True
-            break
-    reason = "" if success else (env.failure_reason() or "timeout")
-    return EpisodeResult(seed, success, steps, decisions, time.perf_counter() - start, reason)
-
-
-def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | None = None,
-             episodes: int | None = None, out_csv: Path | None = None, progress: bool = True,
-             resume: bool = False, policy_actor=None) -> list[EpisodeResult]:
-    """Evaluate over held-out seeds eval.seed_offset + i, in seed order.
-
-    Each finished episode is written to `out_csv` at once (atomically, all rows so far), so a
-    killed evaluation loses at most the episode in progress; with resume=True the episodes
-    already in `out_csv` are kept and only the missing seeds are run. `policy_actor` replaces
-    PolicyActor by a subclass (a diagnostic in tools/).
-    """
-    n = episodes if episodes is not None else cfg.eval.episodes
-    if n < 1:
-        raise ConfigError(f"episodes={n}: expected at least 1")
-    seeds = [cfg.eval.seed_offset + i for i in range(n)]
-    done = {r.seed: r for r in read_episodes_csv(out_csv)} if resume and out_csv and Path(out_csv).is_file() else {}
-    todo = [seed for seed in seeds if seed not in done]
-    if todo:
-        env, agent = make_actor(cfg, actor, checkpoint, policy_actor)
-        try:
-            for seed in tqdm(todo, desc=f"eval {cfg.task.name} {actor}", disable=not console.show_progress(progress)):
-                done[seed] = run_episode(env, agent, seed, cfg)
-                if out_csv is not None:
-                    write_episodes_csv([done[s] for s in seeds if s in done], Path(out_csv))
-        finally:
-            env.close()
-    results = [done[s] for s in seeds]
-    if out_csv is not None and not todo:  # nothing ran: still leave exactly these seeds' rows
-        write_episodes_csv(results, Path(out_csv))
-    return results
-
-
-def make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None, policy_actor=None):
-    """(env, actor) for `actor` in policy / expert / idle. A policy actor is `policy_actor` (a PolicyActor
-    subclass, e.g. a recorder in tools/) or PolicyActor, with the checkpoint's policy and PCA."""
-    if actor not in ("policy", "expert", "idle"):
-        raise ConfigError(f"actor {actor!r}: expected policy, expert or idle")
-    env = get_task(cfg.task.name).make_env(cfg.task)
-    if actor == "expert":
-        return env, ExpertActor(env)
-    if actor == "idle":
-        return env, IdleActor(env)
-    from mindmap.features.pca import PCA
-    from mindmap.reproducible import reproducible_numerics
-    from mindmap.policy.checkpoint import load_policy
-    reproducible_numerics(cfg.train.num_threads)  # the sweep's thread count: the CLI and replays rerun its episodes
-    policy, _ = load_policy(checkpoint)
-    pca_path = Path(checkpoint) / "pca.npz"
-    return env, (policy_actor or PolicyActor)(env, cfg, policy, PCA.load(pca_path) if pca_path.is_file() else None)
-
-
-FIELDS = list(EpisodeResult.__annotations__)
-
-
-def write_episodes_csv(results: list[EpisodeResult], path: Path) -> None:
-    atomic_write_csv(path, FIELDS, (asdict(r) for r in results))
-
-
-def failure_counts(results: list[EpisodeResult]) -> dict[str, int]:
-    """{failure reason: episodes}, over the failed episodes, in reason order."""
-    reasons = sorted({r.failure_reason for r in results if not r.success})
-    return {k: sum(not r.success and r.failure_reason == k for r in results) for k in reasons}
-
-
-def read_episodes_csv(path: Path) -> list[EpisodeResult]:
-    with open(path, newline="") as f:
-        return [EpisodeResult(int(r["seed"]), r["success"] == "True", int(r["steps"]), int(r["decisions"]),
-                              float(r["wall_s"]), r["failure_reason"]) for r in csv.DictReader(f)]
-
-
-def checkpoint_config(checkpoint: Path, overrides: list[str]) -> ExperimentConfig:
-    """The checkpoint's own config with overrides. The map and tokens must be built exactly as for
-    training, so changing features, reconstruction or model fields is an error (sampler and eval
-    fields may change)."""
-    if not (Path(checkpoint) / "config.json").is_file():
-        raise ConfigError(f"--checkpoint {checkpoint}: no config.json there (a train stage directory is needed)")
-    trained = load_config(checkpoint)
-    cfg = apply_overrides(trained, overrides)
-    for section in ("features", "reconstruction", "model"):
-        if getattr(cfg, section) != getattr(trained, section):
-            raise ConfigError(f"overrides change {section}.* of the checkpoint (trained with "
-                              f"{getattr(trained, section)}); evaluation must build tokens as training did")
-    return cfg
+from mindmap.errors import ConfigError
+from mindmap.stages.evaluate import checkpoint_config, evaluate, failure_counts
+from mindmap.variants import build_config
 
 
 @entry_point
@@ -276,7 +38,6 @@ def main(argv=None) -> int:
         if args.task and args.task != cfg.task.name:
             raise ConfigError(f"--task {args.task}: the checkpoint was trained on {cfg.task.name}")
     else:
-        from mindmap.variants import build_config
         cfg = build_config(task=args.task or "cube_stacking", preset=args.preset, overrides=overrides)
     results = evaluate(cfg, args.actor, args.checkpoint, out_csv=args.out)
     wins = sum(r.success for r in results)

@@ -1,48 +1,29 @@
-"""One run = demos -> dataset -> train -> eval, each stage cached under <cache>/<stage>/<name>-<hash>.
-
-Demos are shared by every variant of a task, datasets by variants with the same data settings,
-and a finished stage is never redone (resume after a kill picks up at the first unfinished one).
-"""
+"""One run = demos -> dataset -> train -> eval, each stage cached (mindmap.cache) and never redone once finished:
+resume after a kill picks up at the first unfinished stage."""
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from functools import lru_cache
 from pathlib import Path
 
 from mindmap import console
-from mindmap.atomic import atomic_write_bytes, atomic_write_text, exclusive_lock
+from mindmap.atomic import atomic_write_bytes
+from mindmap.cache import DONE, read_done, stage_dir, stage_hash, stage_lock, write_json
 from mindmap.checksums import write_manifest
-from mindmap.config import ExperimentConfig, from_json, save_config, stage_hash
-
-DONE = "DONE.json"  # a stage directory is finished when this file exists
-
-
-def _write_json(path: Path, data: dict) -> None:
-    atomic_write_text(path, json.dumps(data, indent=2))
-
-
-def stage_dir(cfg: ExperimentConfig, root: Path, stage: str) -> Path:
-    name = cfg.task.name if stage in ("demos", "dataset") else f"{cfg.task.name}-{cfg.variant}-s{cfg.seed}"
-    return Path(root) / stage / f"{name}-{stage_hash(cfg, stage)}"
-
-
-def stage_lock(out: Path):
-    """Exclusive lock on `<cache>/locks/<stage>-<name>.lock`: variants of a task share its demos and dataset,
-    and a sweep started twice (--jobs, a resubmitted job) runs the same trainings and evaluations, so runs in
-    parallel would otherwise write the same directory at once; the second one waits, then finds it finished.
-    Taken in the order eval -> train -> dataset -> demos, so two runs never wait on each other. Kept out of the
-    stage folders, which tools list."""
-    locks = out.parent.parent / "locks"
-    locks.mkdir(parents=True, exist_ok=True)
-    return exclusive_lock(locks / f"{out.parent.name}-{out.name}.lock")
+from mindmap.config import ExperimentConfig
+from mindmap.config_io import from_json, save_config
+from mindmap.data.dataset import KeyposeDataset, load_meta
+from mindmap.report.store import git_commit, run_row
+from mindmap.stages.dataset import build_dataset
+from mindmap.stages.demos import damaged_demos, generate_demos
+from mindmap.stages.evaluate import evaluate, failure_counts
+from mindmap.stages.train import train
 
 
 def demos_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:
     """The task's demos, made once; a finished set whose files no longer match their checksums (truncated,
     changed on disk) has those demos removed and made again, the same seeds in the same order."""
-    from mindmap.demos import damaged_demos, generate_demos
     out = stage_dir(cfg, root, "demos")
     with stage_lock(out):
         if (out / DONE).is_file():
@@ -58,12 +39,11 @@ def demos_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
             start = time.perf_counter()
             paths = generate_demos(cfg, out, progress=progress)  # resumable on its own: finished episodes are kept
             write_manifest(out, [p.name for p in paths])
-            _write_json(out / DONE, {"wall_s": time.perf_counter() - start})
+            write_json(out / DONE, {"wall_s": time.perf_counter() - start})
     return out
 
 
 def dataset_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:
-    from mindmap.data.builder import build_dataset
     demos = demos_stage(cfg, root, progress)
     out = stage_dir(cfg, root, "dataset")
     with stage_lock(out):
@@ -72,9 +52,6 @@ def dataset_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> P
 
 def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:
     """Train (resuming from last.pt if a previous attempt was killed); returns the checkpoint dir."""
-    from mindmap.data.builder import load_meta
-    from mindmap.data.dataset import KeyposeDataset
-    from mindmap.train import train
     out = stage_dir(cfg, root, "train")
     with stage_lock(out):
         if (out / DONE).is_file():  # trained before, or by another process while this one waited
@@ -91,7 +68,7 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
                         workspace=tuple(meta["workspace"]))
         if not (out / "best.pt").is_file():  # never a finished-looking stage without its checkpoint
             raise RuntimeError(f"{out}: training ended without writing best.pt ({summary})")
-        _write_json(out / DONE, {"wall_s": time.perf_counter() - start, "dataset": str(data_dir), **summary})
+        write_json(out / DONE, {"wall_s": time.perf_counter() - start, "dataset": str(data_dir), **summary})
     return out
 
 
@@ -102,12 +79,10 @@ ARCHIVED_FILES = ("episodes.csv", "config.json")  # what results/<sweep>/episode
 def loaded_commit() -> str:
     """results.git_commit() when this process first asked: a job asks as it starts, so later commits made while it
     runs (its code is already imported) do not relabel its rows."""
-    from mindmap.results import git_commit
     return git_commit(Path(__file__).parent)
 
 
 def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
-    from mindmap.evaluate import evaluate, failure_counts
     out = stage_dir(cfg, root, "eval")
     with stage_lock(out):
         if not (out / DONE).is_file():
@@ -116,17 +91,16 @@ def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict
             save_config(cfg, out)
             results = evaluate(cfg, "policy", checkpoint, out_csv=out / "episodes.csv", progress=progress,
                                resume=True)  # a killed evaluation keeps its finished episodes
-            _write_json(out / DONE, {"wall_s": sum(r.wall_s for r in results), "episodes": len(results),
+            write_json(out / DONE, {"wall_s": sum(r.wall_s for r in results), "episodes": len(results),
                                      "successes": sum(r.success for r in results),
                                      "failures": failure_counts(results), "git_commit": loaded_commit()})
-    return json.loads((out / DONE).read_text())
+    return read_done(out)
 
 
 def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
     """All four stages of one run; returns its runs.csv row."""
-    from mindmap.results import run_row
     evaluation = eval_stage(cfg, root, progress)
-    training = json.loads((stage_dir(cfg, root, "train") / DONE).read_text())
+    training = read_done(stage_dir(cfg, root, "train"))
     return run_row(cfg.task.name, cfg.variant, cfg.seed, episodes=evaluation["episodes"],
                    successes=evaluation["successes"], train_time_s=round(training["wall_s"], 1),
                    eval_time_s=round(evaluation["wall_s"], 1), config_hash=stage_hash(cfg, "eval"),
@@ -161,6 +135,5 @@ def run_job(job: tuple[str, str, tuple[str, ...]]) -> dict:
 
 
 def failed_row(cfg: ExperimentConfig, error: BaseException) -> dict:
-    from mindmap.results import run_row
     return run_row(cfg.task.name, cfg.variant, cfg.seed, config_hash=stage_hash(cfg, "eval"),
                    git_commit=loaded_commit(), error=error)

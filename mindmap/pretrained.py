@@ -32,8 +32,8 @@ REASONS = {"wrong_target": "the mug went into the other drawer (the one holding 
 def evaluate_pretrained(job: tuple[str, int, str, int]) -> dict:
     """Launcher job (checkpoint dir, episodes, out dir, max_steps or 0): its episodes and, for a policy with
     memory, the rollout strip of its first success (or first episode)."""
-    from mindmap.evaluate import checkpoint_config, failure_counts, make_actor, run_episode, write_episodes_csv
-    from mindmap.rollout_strip import DecisionLog, draw
+    from mindmap.report.rollout_strip import DecisionLog, draw
+    from mindmap.stages.evaluate import checkpoint_config, failure_counts, make_actor, run_episode, write_episodes_csv
     checkpoint, episodes, out, max_steps = job
     overrides = [f"eval.episodes={episodes}"] + ([f"eval.max_steps={max_steps}"] if max_steps else [])
     cfg = checkpoint_config(Path(checkpoint), overrides)
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     for checkpoint in checkpoints:
         if not (checkpoint / "best.pt").is_file():
             raise ConfigError(f"{checkpoint}: no best.pt there; expected the shipped checkpoints in {args.dir}")
-    from mindmap.launchers import LocalLauncher
+    from mindmap.sweeps.launchers import LocalLauncher
     start = time.perf_counter()
     jobs = [(str(c), args.episodes, str(args.out), args.max_steps) for c in checkpoints]
     rows = {}

@@ -1,213 +1,21 @@
-"""Policy training: AdamW, linear LR decay, validation, best/last checkpoints, exact resume.
+"""Train one run's policy: `python -m mindmap.train --task T --variant V --seed S [--preset P] [--set k=v]`.
 
-`train(...)` is the library entry point; `python -m mindmap.train` parses a run and hands it to
-the pipeline (mindmap.pipeline.train_stage), which builds the datasets and calls `train`.
-
-Determinism: batches are a pure function of (seed, iteration) (a fresh permutation per epoch),
-diffusion noise comes from one torch.Generator saved in the checkpoint, validation uses its own
-fixed-seed generator, so a run killed and resumed from last.pt continues bit for bit.
+Its demos and dataset are made or reused in the stage cache first (mindmap.pipeline.train_stage).
 """
 from __future__ import annotations
 
 import argparse
-import csv
-import random
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
-import torch
-from torch.utils.data import default_collate
-
-from mindmap import console
-from mindmap.atomic import atomic_write_csv
 from mindmap.cli import add_config_arguments, entry_point, load_imports
-from mindmap.config import ConfigError, ExperimentConfig, from_dict, save_config, stage_hash, to_dict
-from mindmap.policy.checkpoint import build_policy, load_checkpoint, save_checkpoint
-from mindmap.policy.model import Policy, describe_parameters, parameter_count
-from mindmap.reproducible import reproducible_numerics
-
-LOG_FIELDS = ("iteration", "lr", "total", "pos", "rot", "closedness", "head_yaw", "val_total", "elapsed_s")
-
-
-def batch_indices(seed: int, iteration: int, batch_size: int, num_samples: int) -> list[int]:
-    """Indices of training batch `iteration`: consecutive slices of a per-epoch permutation."""
-    indices = []
-    position = iteration * batch_size
-    while len(indices) < batch_size:
-        epoch, offset = divmod(position, num_samples)
-        perm = torch.randperm(num_samples, generator=torch.Generator().manual_seed(seed * 100_003 + epoch))
-        take = perm[offset:offset + batch_size - len(indices)].tolist()
-        indices += take
-        position += len(take)
-    return indices
-
-
-def make_optimizer(policy: Policy, cfg: ExperimentConfig):
-    """AdamW with weight decay on Linear weights only (no decay on biases, norms, embeddings)."""
-    decay = {id(m.weight) for m in policy.modules() if isinstance(m, torch.nn.Linear)}
-    params = [p for p in policy.parameters() if p.requires_grad]
-    groups = [{"params": [p for p in params if id(p) in decay], "weight_decay": cfg.train.weight_decay},
-              {"params": [p for p in params if id(p) not in decay], "weight_decay": 0.0}]
-    optimizer = torch.optim.AdamW(groups, lr=cfg.train.lr)
-    decay_iters = max(1.0, cfg.train.lr_decay_fraction * cfg.train.iterations)
-    final = cfg.train.lr_final_scale
-    scheduler = torch.optim.lr_scheduler.LambdaLR(
-        optimizer, lambda i: 1.0 - (1.0 - final) * min(i / decay_iters, 1.0))
-    return optimizer, scheduler
-
-
-def _rng_state(noise_gen: torch.Generator) -> dict:
-    return dict(torch=torch.get_rng_state(), python=random.getstate(), numpy=np.random.get_state(),
-                noise=noise_gen.get_state())
-
-
-def _restore_rng(state: dict, noise_gen: torch.Generator) -> None:
-    torch.set_rng_state(state["torch"])
-    random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
-    noise_gen.set_state(state["noise"])
-
-
-@torch.no_grad()
-def validate(policy: Policy, dataset, batch_size: int, seed: int) -> float:
-    """Mean total loss over `dataset` with fixed noise, so values compare across iterations."""
-    if dataset is None or len(dataset) == 0:
-        return float("nan")
-    policy.eval()
-    gen = torch.Generator().manual_seed(seed + 12345)
-    total, count = 0.0, 0
-    for start in range(0, len(dataset), batch_size):
-        batch = default_collate([dataset[i] for i in range(start, min(start + batch_size, len(dataset)))])
-        n = batch["target_pos"].shape[0]
-        total += policy.compute_loss(batch, gen)["total"].item() * n
-        count += n
-    policy.train()
-    return total / count
-
-
-def _truncate_log(path: Path, iteration: int) -> None:
-    """After a resume, drop log rows newer than the checkpoint (they will be redone)."""
-    if not path.exists():
-        return
-    with path.open() as f:
-        rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= iteration]
-    atomic_write_csv(path, LOG_FIELDS, rows)  # a kill mid-rewrite must not lose the rows before the checkpoint
-
-
-def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, num_eef: int,
-          has_head: bool, workspace, callback=None, progress: bool = True) -> dict:
-    """Train (or resume from out_dir/last.pt) the policy of `cfg`; returns summary figures.
-
-    Datasets yield single samples in the mindmap/data/sample.py schema. workspace is the task box
-    (xmin, ymin, zmin, xmax, ymax, zmax) in world metres. `callback(iteration, losses)` runs
-    after every optimiser step (the tests use it to simulate a kill). Writes out_dir/{best.pt,
-    last.pt, config.json, log.csv}.
-    """
-    from tqdm import tqdm
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    reproducible_numerics(cfg.train.num_threads)
-    torch.manual_seed(cfg.seed)
-    policy = build_policy(cfg, feature_dim, num_eef, has_head, workspace)
-    optimizer, scheduler = make_optimizer(policy, cfg)
-    noise_gen = torch.Generator().manual_seed(cfg.seed + 1)
-    meta = dict(feature_dim=feature_dim, num_eef=num_eef, has_head=has_head, workspace=tuple(workspace))
-    iteration, best_val, best_iteration, elapsed_before = 0, float("inf"), -1, 0.0
-    log_path = out / "log.csv"
-    if (out / "last.pt").exists():
-        state = load_checkpoint(out / "last.pt")
-        # only what training depends on must match (eval-only fields, e.g. the sampler, may differ)
-        if stage_hash(from_dict(state["config"]), "train") != stage_hash(cfg, "train") or state["meta"] != meta:
-            raise ConfigError(f"{out / 'last.pt'} was written by a different config; use another --out")
-        policy.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        scheduler.load_state_dict(state["scheduler"])
-        _restore_rng(state["rng"], noise_gen)
-        iteration, best_val, best_iteration = state["iteration"], state["best_val"], state["best_iteration"]
-        elapsed_before = state["elapsed_s"]
-        _truncate_log(log_path, iteration)
-        console.info(f"resuming from {out / 'last.pt'} at iteration {iteration}")
-    elif cfg.train.init_from:
-        init_weights(policy, Path(cfg.train.init_from), meta)
-    save_config(cfg, out)
-    console.info(describe_parameters(policy))
-
-    def checkpoint(path: Path, full: bool):
-        state = dict(model=policy.state_dict(), config=to_dict(cfg), meta=meta, iteration=iteration,
-                     best_val=best_val, best_iteration=best_iteration, elapsed_s=elapsed_before + time.time() - start)
-        if full:
-            state.update(optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(), rng=_rng_state(noise_gen))
-        save_checkpoint(state, path)
-
-    total_iters, bs = cfg.train.iterations, cfg.train.batch_size
-    start = time.time()
-    new_log = not log_path.exists()
-    log_file = log_path.open("a", newline="")
-    writer = csv.DictWriter(log_file, LOG_FIELDS, lineterminator="\n")  # the line ends atomic_write_csv uses
-    if new_log:
-        writer.writeheader()
-    losses, val, ran = {}, float("nan"), 0
-    bar = tqdm(total=total_iters, initial=iteration, disable=not console.show_progress(progress), dynamic_ncols=True, desc="train")
-    policy.train()
-    try:
-        while iteration < total_iters:
-            idx = batch_indices(cfg.seed, iteration, bs, len(train_set))
-            batch = default_collate([train_set[i] for i in idx])
-            losses = policy.compute_loss(batch, noise_gen)
-            optimizer.zero_grad(set_to_none=True)
-            losses["total"].backward()
-            optimizer.step()
-            lr = scheduler.get_last_lr()[0]
-            scheduler.step()
-            iteration += 1
-            row = {k: f"{v.item():.6g}" for k, v in losses.items()}
-            val = float("nan")
-            if iteration % cfg.train.val_every == 0 or iteration == total_iters:
-                val = validate(policy, val_set, bs, cfg.seed)
-                if not val >= best_val or best_iteration < 0:  # NaN (no validation set): keep the latest
-                    best_val, best_iteration = val, iteration
-                    checkpoint(out / "best.pt", full=False)
-                checkpoint(out / "last.pt", full=True)
-                row["val_total"] = f"{val:.6g}"
-            writer.writerow(dict(row, iteration=iteration, lr=f"{lr:.6g}",
-                                 elapsed_s=f"{elapsed_before + time.time() - start:.1f}"))
-            ran += 1
-            bar.update(1)
-            bar.set_postfix(loss=f"{losses['total'].item():.3f}", best_val=f"{best_val:.3f}")
-            if callback is not None:
-                callback(iteration, losses)
-    finally:
-        bar.close()
-        log_file.close()
-    seconds = time.time() - start
-    return dict(iterations=iteration, best_val_loss=best_val, best_iteration=best_iteration,
-                final_train_loss=losses["total"].item() if losses else float("nan"),
-                final_val_loss=val, seconds=seconds, it_per_s=ran / seconds if seconds > 0 else float("nan"),
-                num_parameters=parameter_count(policy))
-
-
-def init_weights(policy: Policy, source: Path, meta: dict) -> None:
-    """Load the model weights of `source` (a checkpoint dir's best.pt, or a .pt file) into `policy`."""
-    path = source / "best.pt" if source.is_dir() else source
-    if not path.is_file():
-        raise ConfigError(f"train.init_from={str(source)!r}: no checkpoint there (expected a dir with best.pt or a .pt)")
-    state = load_checkpoint(path)
-    if state["meta"] != meta:
-        raise ConfigError(f"train.init_from={str(source)!r}: trained for {state['meta']}, this run needs {meta}")
-    try:
-        policy.load_state_dict(state["model"])
-    except RuntimeError as error:
-        raise ConfigError(f"train.init_from={str(source)!r}: a different model architecture ({error})") from None
-    console.info(f"initialised from {path} (trained {state['iteration']} iterations)")
+from mindmap.pipeline import train_stage
+from mindmap.variants import build_config
 
 
 @entry_point
 def main(argv=None) -> int:
     """CLI: python -m mindmap.train --task T --variant V --seed S [--preset P] [--set k=v] [--cache DIR]."""
-    from mindmap.variants import build_config
 
     parser = argparse.ArgumentParser(prog="python -m mindmap.train", description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="cube_stacking")
@@ -219,7 +27,6 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     load_imports(args)
     cfg = build_config(args.task, args.variant, args.seed, args.preset, args.overrides)
-    from mindmap.pipeline import train_stage
     print(f"checkpoint: {train_stage(cfg, args.cache)}")
     return 0
 

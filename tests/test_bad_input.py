@@ -1,6 +1,5 @@
 """Bad input ends in one clear line and exit code 2 (or a recorded failed run), never in a cache or a results
 directory that looks finished: each case here was found by trying it."""
-import json
 import os
 import resource
 import signal

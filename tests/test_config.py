@@ -2,8 +2,9 @@ from pathlib import Path
 
 import pytest
 
-from mindmap.config import (STAGE_DEPENDENCIES, ConfigError, ExperimentConfig, apply_overrides, from_json,
-                            load_config, parse_value, save_config, stage_hash, to_json)
+from mindmap.cache import STAGE_DEPENDENCIES, stage_hash
+from mindmap.config import ConfigError, ExperimentConfig
+from mindmap.config_io import apply_overrides, from_json, load_config, parse_value, save_config, to_json
 from mindmap.variants import build_config
 
 
@@ -67,7 +68,7 @@ def test_stage_hash_stable_and_local():
 def test_hash_is_a_known_constant():
     """Pinned values: a change to the hashing scheme would orphan every cache and every published row. The mug
     ones are those of the published Table 1 run (results/paper/runs.csv and its demo manifest's directory)."""
-    from mindmap.sweep import training_stages
+    from mindmap.sweeps.warm_start import training_stages
     cfg = ExperimentConfig()
     assert {s: stage_hash(cfg, s) for s in STAGE_DEPENDENCIES} == {
         "demos": "c45121a62d25", "dataset": "b76ac16cfa48", "train": "3eaf126647a9", "eval": "85de0f05bd13"}
@@ -78,28 +79,35 @@ def test_hash_is_a_known_constant():
     assert stage_hash(published, "eval") == "1f880dff2fd7"
 
 
+def _set_spec(monkeypatch, task: str, **changes) -> None:
+    """Replace a registered task spec's fields (version, success_version, defaults) for one test."""
+    from dataclasses import replace
+
+    from mindmap.registry import TASKS
+    monkeypatch.setitem(TASKS._items, task, replace(TASKS.get(task), **changes))
+
+
 def test_task_version_remakes_only_that_tasks_caches(monkeypatch):
-    import mindmap.config as config
     stages = ("demos", "dataset", "train", "eval")
     cube, mug = (build_config(t, "mindmap", seed=0, preset="cpu") for t in ("cube_stacking", "mug_in_drawer"))
-    monkeypatch.delitem(config.TASK_VERSIONS, "cube_stacking", raising=False)
+    assert stage_hash(cube, "demos", task_version=1) != stage_hash(cube, "demos")  # cube_stacking is at version 2
+    _set_spec(monkeypatch, "cube_stacking", version=1)  # version 1 is the unversioned hash
     unversioned = [stage_hash(cube, s) for s in stages]
     mug_hashes = [stage_hash(mug, s) for s in stages]
-    monkeypatch.setitem(config.TASK_VERSIONS, "cube_stacking", 1)  # version 1 is the unversioned hash
-    assert [stage_hash(cube, s) for s in stages] == unversioned
-    monkeypatch.setitem(config.TASK_VERSIONS, "cube_stacking", 3)
+    assert [stage_hash(cube, s, task_version=1) for s in stages] == unversioned
+    _set_spec(monkeypatch, "cube_stacking", version=3)
     assert all(a != b for a, b in zip([stage_hash(cube, s) for s in stages], unversioned))
     assert [stage_hash(mug, s) for s in stages] == mug_hashes
 
 
 def test_success_version_redoes_only_that_tasks_evaluations(monkeypatch):
     """A new success rule changes the eval hash and no other: demos, datasets and checkpoints are reused."""
-    import mindmap.config as config
+    from mindmap.tasks import task_versions
     drill, mug = (build_config(t, "mindmap", seed=0, preset="cpu") for t in ("drill_in_box", "mug_in_drawer"))
-    assert config.SUCCESS_VERSIONS["drill_in_box"] == 2 and "mug_in_drawer" not in config.SUCCESS_VERSIONS
+    assert task_versions("drill_in_box")[1] == 2 and task_versions("mug_in_drawer")[1] == 1
     current = {s: stage_hash(drill, s) for s in ("demos", "dataset", "train", "eval")}
     assert stage_hash(drill, "eval", success_version=1) != current["eval"]
-    monkeypatch.setitem(config.SUCCESS_VERSIONS, "drill_in_box", 1)  # version 1 is the unversioned hash
+    _set_spec(monkeypatch, "drill_in_box", success_version=1)  # version 1 is the unversioned hash
     assert stage_hash(drill, "eval") == stage_hash(drill, "eval", success_version=1)
     assert {s: stage_hash(drill, s) for s in ("demos", "dataset", "train")} == {
         s: h for s, h in current.items() if s != "eval"}
@@ -109,7 +117,8 @@ def test_success_version_redoes_only_that_tasks_evaluations(monkeypatch):
 def test_a_later_field_at_its_default_leaves_every_stage_hash_as_before():
     """Caches and runs.csv rows made before the field existed stay valid; a non-default value is a new run."""
     from dataclasses import replace
-    from mindmap.config import LATER_FIELDS, STAGE_DEPENDENCIES, stage_hash
+
+    from mindmap.cache import LATER_FIELDS, STAGE_DEPENDENCIES, stage_hash
     from mindmap.variants import build_config
     cfg = build_config("mug_in_drawer", "privileged_camera", preset="cpu")
     for key in LATER_FIELDS:
@@ -125,8 +134,9 @@ def test_a_later_field_at_its_default_leaves_every_stage_hash_as_before():
 def test_task_defaults_set_a_tasks_own_values_and_hash_as_the_same_override():
     """drill_in_box's deeper grasp is its default: the same config (and cache) as `--set task.grasp_depth=0.025`
     was before, and `--set task.grasp_depth=0` is the v2 grasp again; other tasks keep the dataclass default."""
-    from mindmap.config import TASK_DEFAULTS, TaskConfig, task_config
-    assert task_config("drill_in_box").grasp_depth == TASK_DEFAULTS["drill_in_box"]["grasp_depth"] == 0.025
+    from mindmap.config import TaskConfig
+    from mindmap.tasks import get_task, task_config
+    assert task_config("drill_in_box").grasp_depth == get_task("drill_in_box").defaults["grasp_depth"] == 0.025
     assert task_config("stick_in_bin") == TaskConfig(name="stick_in_bin")
     drill = build_config("drill_in_box", "mindmap", seed=1, preset="cpu")
     explicit = build_config("drill_in_box", "mindmap", seed=1, preset="cpu", overrides=["task.grasp_depth=0.025"])

@@ -4,13 +4,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from fixtures.synthetic_scene import Box, Scene, intrinsics_matrix, look_at, render
 
-from mindmap.config import ConfigError, stage_hash
-from mindmap.data.builder import build_dataset, is_complete, load_meta
-from mindmap.data.dataset import KeyposeDataset
+from mindmap.cache import stage_hash
+from mindmap.config import ConfigError
+from mindmap.data.dataset import KeyposeDataset, load_meta
 from mindmap.data.demo_file import CameraSeries, Episode, episode_filename, read_episode, write_episode
 from mindmap.data.tokens import history_indices
-from mindmap.reconstruction.synthetic import Box, Scene, intrinsics_matrix, look_at, render
+from mindmap.stages.dataset import build_dataset, is_complete
 from mindmap.variants import build_config
 
 TABLE_Z = 0.8
@@ -225,8 +226,8 @@ def test_external_tokens_without_the_robot(tmp_path):
 def test_append_colour_adds_each_cells_mean_colour_to_every_stream(tmp_path):
     """features.append_colour: the ego and map tokens carry the same features plus three channels, the ego cell's
     centred mean RGB x COLOUR_SCALE; the default leaves the dataset's hash and features as they were."""
+    from mindmap.cache import stage_dir
     from mindmap.data.tokens import COLOUR_SCALE
-    from mindmap.pipeline import stage_dir
     ep = synthetic_episode(0)
     write_episode(tmp_path / "demos" / episode_filename(0), ep)
     plain, coloured = config(), config(**{"features.append_colour": "true"})

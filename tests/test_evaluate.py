@@ -1,9 +1,12 @@
 """The evaluation harness checked with actors whose outcome we know: the scripted expert succeeds
 through the same loop the policy uses, and a pose-holding actor never does."""
 import pytest
+from fixtures.stand_ins import HoldStill
 
-from mindmap.config import ConfigError, save_config
-from mindmap.evaluate import checkpoint_config, evaluate, main
+from mindmap.config import ConfigError
+from mindmap.config_io import save_config
+from mindmap.evaluate import main
+from mindmap.stages.evaluate import checkpoint_config, evaluate
 from mindmap.variants import build_config
 
 
@@ -32,7 +35,7 @@ def test_checkpoint_settings_cannot_be_overridden(tmp_path):
 
 
 def test_killed_evaluation_resumes_from_its_finished_episodes(tmp_path, monkeypatch):
-    import mindmap.evaluate as ev
+    import mindmap.stages.evaluate as ev
     cfg = build_config("cube_stacking", preset="smoke", overrides=["eval.max_steps=20"])
     out = tmp_path / "episodes.csv"
     calls = []
@@ -57,25 +60,11 @@ def test_killed_evaluation_resumes_from_its_finished_episodes(tmp_path, monkeypa
     assert ev.read_episodes_csv(out) == results and all(r.steps == 20 for r in results)
 
 
-class HoldStill:
-    """Stands in for a trained policy: returns the current pose and hands each batch to `record`."""
-
-    def __init__(self, env, record):
-        self.env, self.record = env, record
-
-    def sample(self, batch, generator=None, sampler=None, steps=None):
-        import torch
-        self.record(batch)
-        s = self.env.robot_state()
-        return {"pos": torch.tensor(s.pos)[None], "quat": torch.tensor(s.quat)[None],
-                "closedness": torch.tensor(s.closedness)[None], "head_yaw": torch.zeros(1)}
-
-
 @pytest.mark.parametrize("variant, integrates", [("mindmap", True), ("diffuser_actor", False)])
 def test_policy_actor_builds_a_map_only_when_the_policy_reads_it(variant, integrates):
     """A memory-less policy sees only the decision frame, so evaluation skips the map entirely."""
-    from mindmap.evaluate import PolicyActor
-    from mindmap.sim import get_task
+    from mindmap.stages.evaluate import PolicyActor
+    from mindmap.tasks import get_task
     cfg = build_config("cube_stacking", variant, preset="smoke", overrides=["features.extractor=rgb"])
     env = get_task("cube_stacking").make_env(cfg.task)
     seen = []
@@ -94,63 +83,3 @@ def test_policy_actor_builds_a_map_only_when_the_policy_reads_it(variant, integr
         env.close()
     assert bool(calls) == integrates
     assert ("mesh_xyz" in seen[0]) == integrates and "rgbd_xyz" in seen[0]
-
-
-def test_blend_cross_eval_changes_only_the_maps_update_rule(tmp_path, monkeypatch):
-    """tools/blend_cross_eval.py evaluates a checkpoint with reconstruction.blend_alpha replaced and nothing else."""
-    import importlib.util
-    from dataclasses import replace
-    from pathlib import Path
-    spec = importlib.util.spec_from_file_location("blend_cross_eval", Path(__file__).parents[1] / "tools" /
-                                                  "blend_cross_eval.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    trained = build_config("mug_in_drawer", "mindmap", 1, preset="smoke")
-    save_config(trained, tmp_path)
-    seen = []
-    monkeypatch.setattr(tool, "evaluate", lambda cfg, actor, ckpt, n, out, resume: seen.append((cfg, n, resume)) or [])
-    assert tool.main(["--checkpoint", str(tmp_path), "--blend-alpha", "0.1", "--episodes", "3",
-                      "--out", str(tmp_path / "e.csv")]) == 0
-    cfg, n, resume = seen[0]
-    assert cfg.reconstruction.blend_alpha == 0.1 and n == 3 and resume
-    assert cfg == replace(trained, reconstruction=replace(trained.reconstruction, blend_alpha=0.1))
-    for bad in (["--blend-alpha", "0"], ["--blend-alpha", "1.5"], ["--blend-alpha", "0.1", "--checkpoint", "/nope"]):
-        args = ["--checkpoint", str(tmp_path), "--out", str(tmp_path / "e.csv"), *bad]
-        assert tool.main(args) == 2
-    assert len(seen) == 1 and not (tmp_path / "e.csv").exists()
-
-
-def test_frozen_external_eval_renders_the_external_camera_once_per_episode(tmp_path):
-    """tools/frozen_external_eval.py: the external tokens of the first decision are reused, and a fresh episode
-    renders them anew; a checkpoint without an external camera is refused."""
-    import importlib.util
-    from pathlib import Path
-    import numpy as np
-    import torch
-    from mindmap.sim import get_task
-    spec = importlib.util.spec_from_file_location("frozen_external_eval", Path(__file__).parents[1] / "tools" /
-                                                  "frozen_external_eval.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    cfg = build_config("cube_stacking", "privileged_camera", preset="smoke", overrides=["features.extractor=rgb"])
-    env = get_task("cube_stacking").make_env(cfg.task)
-    seen = []
-    renders = []
-    real_render = env.render_external
-    env.render_external = lambda: renders.append(1) or real_render()
-    try:
-        actor = tool.FrozenExternalActor(env, cfg, HoldStill(env, lambda batch: seen.append(batch["ext_feat"].clone())))
-        for seed in (0, 1):
-            env.reset(seed)
-            actor.reset(seed)
-            for _ in range(3):
-                actor.choose_next()
-                env.step_toward(env.robot_state())
-    finally:
-        env.close()
-    assert len(renders) == 2 and len(seen) == 6  # one render per episode, three decisions each
-    assert all(torch.equal(seen[0], s) for s in seen[1:3]) and all(torch.equal(seen[3], s) for s in seen[4:])
-    assert not np.allclose(seen[0].numpy(), seen[3].numpy())  # the second episode's scene, not the first's
-    save_config(build_config("mug_in_drawer", "mindmap", preset="smoke"), tmp_path)
-    assert tool.main(["--checkpoint", str(tmp_path), "--out", str(tmp_path / "e.csv")]) == 2
-    assert not (tmp_path / "e.csv").exists()

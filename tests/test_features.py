@@ -1,13 +1,13 @@
 """Feature extractors (dinov2_vits14, rgb, radio) and the PCA reduction. Small inputs: < 60 s on 2 cores."""
 from __future__ import annotations
 
-import importlib.util
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from fixtures.scripts import load_script
 
 from mindmap.config import FeaturesConfig
 from mindmap.features import dinov2, feature_pixel_centres, make_extractor, radio
@@ -77,9 +77,7 @@ CHECKSUM_B = [0.00354, 1.36043, 3.72899, -0.40843]
 
 def test_dinov2_matches_onnxruntime(dino):
     """Our PyTorch port against the ONNX graph it was read from, run by onnxruntime (a test dependency)."""
-    spec = importlib.util.spec_from_file_location("verify_dinov2", ROOT / "tools" / "verify_dinov2.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_script(ROOT / "tools" / "verify_dinov2.py")
     diff, scale = tool.max_abs_diff(tool.onnx_session(dinov2.onnx_path()), dino.model, structured_image())
     assert diff < 1e-3 and scale > 1
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from mindmap.sim.keyposes import discover_keyposes, gripper_events, highest_points, yaw_extremes
+from mindmap.tasks.keyposes import discover_keyposes, gripper_events, highest_points, yaw_extremes
 
 
 def _traj():
@@ -50,8 +50,8 @@ def test_matches_expert_keyposes():
     from dataclasses import replace
 
     from mindmap.config import TaskConfig
-    from mindmap.sim import get_task
-    from mindmap.sim.executor import run_expert_episode
+    from mindmap.tasks import get_task
+    from mindmap.tasks.executor import run_expert_episode
     spec = get_task("cube_stacking")
     cfg = replace(TaskConfig(name="cube_stacking", image_size=64), record_every=1)
     env = spec.make_env(cfg)
@@ -75,5 +75,5 @@ def test_matches_expert_keyposes():
     assert {0, len(rec.states) - 1} <= found
     # a highest point between each grasp and release lies at the expert's carry height
     z_tops = [pos[f, 0, 2] for f in found]
-    from mindmap.sim.arm.expert import CARRY_Z
+    from mindmap.tasks.arm.expert import CARRY_Z
     assert sum(z > CARRY_Z - 0.01 for z in z_tops) >= 2

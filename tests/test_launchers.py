@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from mindmap.launchers import LocalLauncher, RemoteTraceback, SlurmLauncher, SlurmOptions
 from mindmap.registry import LAUNCHERS
+from mindmap.sweeps.launchers import LocalLauncher, RemoteTraceback, SlurmLauncher, SlurmOptions
 
 TESTS_DIR = str(Path(__file__).resolve().parent)
 
@@ -81,7 +81,7 @@ def test_slurm_launcher_through_submitit_local_executor(tmp_path, monkeypatch):
 
 
 def test_make_launcher_from_cli_options():
-    from mindmap.launchers import make_launcher
+    from mindmap.sweeps.launchers import make_launcher
     local = make_launcher("local", jobs=3)
     assert isinstance(local, LocalLauncher) and local.jobs == 3
     slurm = make_launcher("slurm", jobs=4, options=["partition=gpu", "timeout_min=90", "cluster=local"])
@@ -112,6 +112,6 @@ def raise_unrebuildable(job):
 
 
 def test_an_exception_that_cannot_travel_comes_back_as_job_error():
-    from mindmap.launchers import JobError
+    from mindmap.sweeps.launchers import JobError
     [(job, error)] = list(LocalLauncher(jobs=2).run(raise_unrebuildable, [7]))
     assert job == 7 and isinstance(error, JobError) and "NeedsTwoArgs: 7-x" in str(error)

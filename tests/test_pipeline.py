@@ -1,7 +1,6 @@
 """The whole chain demos -> dataset -> train -> eval through the sweep CLI at smoke size: the same
 code path as the real sweep, plus kill-and-resume and a failing run."""
 import csv
-import json
 import os
 import shutil
 import signal
@@ -14,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from mindmap import pipeline
+from mindmap.cache import DONE, stage_dir
 from mindmap.variants import build_config
 
 TINY = ["--preset", "smoke", "--set", "eval.max_steps=40", "--set", "eval.episodes=1"]
@@ -29,7 +29,7 @@ def shared_demos(tmp_path_factory):
 @pytest.fixture()
 def cache(tmp_path, shared_demos):
     cfg, demos = shared_demos
-    shutil.copytree(demos, pipeline.stage_dir(cfg, tmp_path / "cache", "demos"))
+    shutil.copytree(demos, stage_dir(cfg, tmp_path / "cache", "demos"))
     return tmp_path / "cache"
 
 
@@ -83,17 +83,17 @@ def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
 def test_warm_start_sweep_trains_its_stages_in_order(tmp_path, cache):
     """--warm-start N M trains the preset's iterations, then N more from that checkpoint, then M more from that one:
     the row's config is the one made by hand with --set train.iterations=M --set train.init_from=<second stage>."""
-    from mindmap.config import stage_hash
+    from mindmap.cache import stage_hash
     result = sweep(tmp_path, "--variants", "diffuser_actor", "--seeds", "0", "--warm-start", "3", "2")
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     overrides = [TINY[i + 1] for i in range(2, len(TINY), 2)]
     stages = [build_config("cube_stacking", "diffuser_actor", preset="smoke", overrides=overrides)]
     for iterations in (3, 2):
-        before = pipeline.stage_dir(stages[-1], cache, "train")
+        before = stage_dir(stages[-1], cache, "train")
         stages.append(build_config("cube_stacking", "diffuser_actor", preset="smoke", overrides=overrides + [
             f"train.iterations={iterations}", f"train.init_from={before}"]))
     assert stages[0].train.iterations == 4
-    assert all((pipeline.stage_dir(c, cache, "train") / "DONE.json").is_file() for c in stages)
+    assert all((stage_dir(c, cache, "train") / "DONE.json").is_file() for c in stages)
     assert [r["config_hash"] for r in rows(tmp_path)] == [stage_hash(stages[-1], "eval")]
     for bad in (["-1"], ["0", "5"]):
         assert sweep(tmp_path, "--warm-start", *bad, "--dry-run").returncode == 2
@@ -159,7 +159,7 @@ def test_sweep_through_submitit_local_executor(tmp_path, cache):
 
 def test_policy_episodes_do_not_depend_on_the_episodes_before_them(cache):
     """Resume relies on it: episode k run alone equals episode k run after others (smoke policy)."""
-    from mindmap.evaluate import evaluate
+    from mindmap.stages.evaluate import evaluate
     overrides = ["features.extractor=rgb", "eval.max_steps=40"]
     cfg = build_config("cube_stacking", "diffuser_actor", preset="smoke", overrides=overrides)
     checkpoint = pipeline.train_stage(cfg, cache, progress=False)
@@ -178,7 +178,6 @@ def test_policy_episodes_do_not_depend_on_the_episodes_before_them(cache):
 def test_parallel_runs_of_one_task_build_its_shared_demos_once(tmp_path, monkeypatch):
     """Two variants in parallel (--jobs 2) need the same demos: the second waits for the first, then reuses."""
     import threading
-    import mindmap.demos
     calls = []
 
     def slow_generate(cfg, out, progress=True):
@@ -186,14 +185,14 @@ def test_parallel_runs_of_one_task_build_its_shared_demos_once(tmp_path, monkeyp
         time.sleep(0.3)  # long enough for the other thread to arrive before DONE.json exists
         return []  # the demo files made: none here
 
-    monkeypatch.setattr(mindmap.demos, "generate_demos", slow_generate)
+    monkeypatch.setattr(pipeline, "generate_demos", slow_generate)
     cfg = build_config("cube_stacking", preset="smoke")
     threads = [threading.Thread(target=pipeline.demos_stage, args=(cfg, tmp_path, False)) for _ in range(2)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    assert len(calls) == 1 and (calls[0] / pipeline.DONE).is_file()  # without the lock: 2
+    assert len(calls) == 1 and (calls[0] / DONE).is_file()  # without the lock: 2
 
 
 @pytest.mark.parametrize("stage", ["train", "eval"])
@@ -201,8 +200,6 @@ def test_a_run_started_twice_trains_and_evaluates_once(tmp_path, monkeypatch, st
     """The same run in two processes at once (a sweep started twice, a resubmitted job): the second waits on
     the stage's lock and then finds the stage finished, instead of writing the same directory beside the first."""
     import threading
-    import mindmap.evaluate
-    import mindmap.train
     calls = []
 
     def slow(*args, **kwargs):  # a stand-in stage: long enough for the other thread to arrive first
@@ -215,14 +212,14 @@ def test_a_run_started_twice_trains_and_evaluates_once(tmp_path, monkeypatch, st
     cfg = build_config("cube_stacking", preset="smoke")
     if stage == "train":
         monkeypatch.setattr(pipeline, "dataset_stage", lambda *a: tmp_path)
-        monkeypatch.setattr("mindmap.data.builder.load_meta", lambda d: {
+        monkeypatch.setattr(pipeline, "load_meta", lambda d: {
             "feature_dim": 1, "num_eef": 1, "has_head": False, "workspace": (0,) * 6})
-        monkeypatch.setattr("mindmap.data.dataset.KeyposeDataset", lambda *a: None)
-        monkeypatch.setattr(mindmap.train, "train", slow)
+        monkeypatch.setattr(pipeline, "KeyposeDataset", lambda *a: None)
+        monkeypatch.setattr(pipeline, "train", slow)
         run = pipeline.train_stage
     else:
         monkeypatch.setattr(pipeline, "train_stage", lambda *a: tmp_path)
-        monkeypatch.setattr(mindmap.evaluate, "evaluate", slow)
+        monkeypatch.setattr(pipeline, "evaluate", slow)
         run = pipeline.eval_stage
     threads = [threading.Thread(target=run, args=(cfg, tmp_path, False)) for _ in range(2)]
     for t in threads:
@@ -230,7 +227,7 @@ def test_a_run_started_twice_trains_and_evaluates_once(tmp_path, monkeypatch, st
     for t in threads:
         t.join()
     assert calls == [stage]  # without the lock: [stage, stage]
-    assert (pipeline.stage_dir(cfg, tmp_path, stage) / pipeline.DONE).is_file()
+    assert (stage_dir(cfg, tmp_path, stage) / DONE).is_file()
 
 
 @pytest.mark.slow
@@ -240,7 +237,7 @@ def test_a_damaged_demo_is_named_and_rebuilt_from_its_seed(tmp_path, cache, mani
     from mindmap.data.demo_file import list_episodes, read_episode
     from mindmap.errors import CorruptFileError
     cfg = build_config("cube_stacking", preset="smoke")
-    demos = pipeline.stage_dir(cfg, cache, "demos")
+    demos = stage_dir(cfg, cache, "demos")
     if not manifest:
         (demos / MANIFEST).unlink()
     victim = list_episodes(demos)[0]
@@ -250,4 +247,4 @@ def test_a_damaged_demo_is_named_and_rebuilt_from_its_seed(tmp_path, cache, mani
         read_episode(victim)
     assert pipeline.demos_stage(cfg, cache, progress=False) == demos
     assert victim.read_bytes() == intact  # the same seed made again: demos replay on one machine
-    assert (demos / MANIFEST).is_file() and (demos / pipeline.DONE).is_file()
+    assert (demos / MANIFEST).is_file() and (demos / DONE).is_file()

@@ -3,6 +3,7 @@ import math
 
 import pytest
 import torch
+from fixtures.synthetic_samples import SyntheticDataset
 from torch.utils.data import default_collate
 
 from mindmap.config import DiffusionConfig, ModelConfig
@@ -11,7 +12,6 @@ from mindmap.policy.attention import MultiHeadAttention
 from mindmap.policy.fps import farthest_point_sample
 from mindmap.policy.model import Policy
 from mindmap.policy.schedules import NoiseSchedule, inference_timesteps, make_betas
-from mindmap.policy.synthetic import SyntheticDataset
 
 torch.set_num_threads(1)
 ARM_WS = (-0.45, -0.45, 0.78, 0.45, 0.45, 1.30)

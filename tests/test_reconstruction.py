@@ -6,11 +6,10 @@ import dataclasses
 import numpy as np
 import open3d as o3d
 import pytest
+from fixtures.synthetic_scene import Box, Scene, intrinsics_matrix, look_at, orbit_poses, render, tabletop_scene
 
 from mindmap.config import ReconstructionConfig
 from mindmap.reconstruction import FeatureTSDF, sample_vertices
-from mindmap.reconstruction.synthetic import (Box, Scene, intrinsics_matrix, look_at, orbit_poses, render,
-                                              tabletop_scene)
 
 SIZE = 64                      # image H = W in pixels
 VOXEL = 0.01

@@ -1,6 +1,6 @@
 import pytest
 
-from mindmap.registry import Registry, RegistryError, TASKS, VARIANTS, PRESETS
+from mindmap.registry import PRESETS, TASKS, VARIANTS, Registry, RegistryError
 from mindmap.variants import build_config
 
 
@@ -15,7 +15,7 @@ def test_register_get_and_errors():
 
 
 def test_builtin_names():
-    import mindmap.sim  # noqa: F401
+    import mindmap.tasks  # noqa: F401
     assert set(VARIANTS.names()) >= {"mindmap", "recon_only", "no_vfm", "feature_blending",
                                      "diffuser_actor", "privileged_camera"}
     assert set(PRESETS.names()) >= {"smoke", "cpu", "paper"}

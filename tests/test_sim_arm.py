@@ -15,7 +15,7 @@ ARM_TASKS = ("cube_stacking", "mug_in_drawer")
 
 @pytest.fixture(scope="module", params=ARM_TASKS)
 def demo_set(request, tmp_path_factory):
-    from mindmap.demos import generate_demos
+    from mindmap.stages.demos import generate_demos
     from mindmap.variants import build_config
     # smoke preset: 2 demos at 64 px; sparse periodic frames keep the test short (keypose frames stay)
     cfg = build_config(task=request.param, preset="smoke", overrides=["task.record_every=12"])
@@ -25,7 +25,7 @@ def demo_set(request, tmp_path_factory):
 
 def test_demo_set_reloads_with_schema(demo_set):
     from mindmap.data.demo_file import list_episodes, read_episode
-    from mindmap.sim import get_task
+    from mindmap.tasks import get_task
     cfg, out, paths = demo_set
     assert len(paths) == 2 and list_episodes(out) == sorted(paths)
     spec = get_task(cfg.task.name)
@@ -58,7 +58,7 @@ def test_demo_set_reloads_with_schema(demo_set):
 
 
 def test_resume_does_not_redo(demo_set):
-    from mindmap.demos import generate_demos
+    from mindmap.stages.demos import generate_demos
     cfg, out, paths = demo_set
     stamps = [p.stat().st_mtime_ns for p in paths]
     again = generate_demos(cfg, out, progress=False)  # finished seeds: no simulator is even built
@@ -68,7 +68,7 @@ def test_resume_does_not_redo(demo_set):
 def test_two_workers_make_the_demos_one_process_makes(demo_set, tmp_path):
     """The fixture's demos came from two worker processes; one process records the same seeds, bit for bit."""
     from mindmap.data.demo_file import episode_differences, list_episodes, read_episode
-    from mindmap.demos import generate_demos
+    from mindmap.stages.demos import generate_demos
     cfg, out, paths = demo_set
     if cfg.task.name != "mug_in_drawer":
         pytest.skip("one task is enough: the demo loop is the same for all")
@@ -88,7 +88,7 @@ def _project(frame, point):
 @pytest.fixture(scope="module")
 def cube_env():
     from mindmap.config import TaskConfig
-    from mindmap.sim import get_task
+    from mindmap.tasks import get_task
     env = get_task("cube_stacking").make_env(TaskConfig(name="cube_stacking", image_size=128))
     env.reset(5)
     yield env
@@ -97,10 +97,10 @@ def cube_env():
 
 def test_projection_depth_and_masks(cube_env):
     """The red cube (the cue at the start) projects onto cue pixels; depth there is its metric distance."""
-    from mindmap.sim.arm.cube_stacking import HALF
-    from mindmap.sim.executor import execute_keypose
-    from mindmap.sim.arm.expert import PickPlaceExpert
-    from mindmap.sim.arm.panda import TABLE_TOP, yaw_down_quat
+    from mindmap.tasks.arm.cube_stacking import HALF
+    from mindmap.tasks.arm.expert import PickPlaceExpert
+    from mindmap.tasks.arm.panda import TABLE_TOP, yaw_down_quat
+    from mindmap.tasks.executor import execute_keypose
     env = cube_env
     red = env.cube_pos("red")
     look = PickPlaceExpert.kp([red[0], red[1] + 0.05, TABLE_TOP + 0.35], yaw_down_quat(0.0), 0.0)
@@ -119,10 +119,10 @@ def test_projection_depth_and_masks(cube_env):
 
 
 def test_executor_reaches_commanded_pose(cube_env):
-    from mindmap.sim.api import Keypose
-    from mindmap.sim.arm.panda import yaw_down_quat
-    from mindmap.sim.executor import execute_keypose
-    from mindmap.sim.robosuite_env import angle_between_deg
+    from mindmap.geometry import angle_between_deg
+    from mindmap.tasks.api import Keypose
+    from mindmap.tasks.arm.panda import yaw_down_quat
+    from mindmap.tasks.executor import execute_keypose
     env = cube_env
     start = env.robot_state()
     target = Keypose(pos=start.pos + [0.06, -0.05, 0.04], quat=yaw_down_quat(np.radians(20))[None],
@@ -138,8 +138,8 @@ def test_executor_reaches_commanded_pose(cube_env):
 
 def test_failure_reasons_tell_never_picked_from_dropped(cube_env):
     """An untouched scene is "not_picked"; a cube moved elsewhere and let go is "dropped_object"."""
-    from mindmap.sim.arm.cube_stacking import HALF
-    from mindmap.sim.arm.panda import TABLE_TOP
+    from mindmap.tasks.arm.cube_stacking import HALF
+    from mindmap.tasks.arm.panda import TABLE_TOP
     env = cube_env
     env.reset(7)
     assert env.failure_reason() == "not_picked"
@@ -169,7 +169,7 @@ def test_spawn_order_swaps_cubes_in_the_same_scene(cube_env):
 COLD_SCRIPT = r"""
 import json, numpy as np
 from mindmap.config import TaskConfig
-from mindmap.sim import get_task
+from mindmap.tasks import get_task
 env = get_task("cube_stacking").make_env(TaskConfig(name="cube_stacking", image_size=64))
 env.reset(1)
 out = {}
@@ -202,7 +202,7 @@ def test_cold_numba_cache_depth_is_correct(tmp_path):
 def test_yaw_from_quat_is_the_x_axis_heading_upright_or_upside_down():
     from scipy.spatial.transform import Rotation
 
-    from mindmap.sim.robosuite_env import quat_wxyz_from_mat, yaw_from_quat_wxyz
+    from mindmap.geometry import quat_wxyz_from_mat, yaw_from_quat_wxyz
     for yaw in (0.0, 0.5, -2.0):
         upright = Rotation.from_euler("z", yaw).as_matrix()
         top_down = upright @ Rotation.from_euler("x", np.pi).as_matrix()  # a hand pointing down, as at a grasp

@@ -4,7 +4,7 @@ import pytest
 
 pytest.importorskip("robosuite")
 
-from mindmap.sim.api import Keypose  # noqa: E402
+from mindmap.tasks.api import Keypose  # noqa: E402
 
 SMOKE = ["task.image_size=64", "task.record_every=4"]   # 64 px, fewer rendered frames: keeps this test short
 
@@ -12,7 +12,7 @@ SMOKE = ["task.image_size=64", "task.record_every=4"]   # 64 px, fewer rendered 
 @pytest.mark.parametrize("task", ["drill_in_box", "stick_in_bin"])
 def test_demo_episode_reloads_with_schema(task, tmp_path):
     from mindmap.data.demo_file import read_episode
-    from mindmap.demos import generate_demos
+    from mindmap.stages.demos import generate_demos
     from mindmap.variants import build_config
 
     cfg = build_config(task=task, preset="cpu", overrides=SMOKE)
@@ -41,7 +41,7 @@ def test_demo_episode_reloads_with_schema(task, tmp_path):
 @pytest.fixture(scope="module")
 def env():
     from mindmap.config import TaskConfig
-    from mindmap.sim import get_task
+    from mindmap.tasks import get_task
     e = get_task("stick_in_bin").make_env(TaskConfig(name="stick_in_bin", image_size=64))
     yield e
     e.close()
@@ -53,7 +53,7 @@ def _yaw_of_view(frame) -> float:
 
 
 def test_head_yaw_turns_head_camera(env):
-    from mindmap.sim.executor import execute_keypose
+    from mindmap.tasks.executor import execute_keypose
     env.reset(0)
     before = env.render_ego()
     s = env.robot_state()
@@ -66,8 +66,8 @@ def test_head_yaw_turns_head_camera(env):
 
 
 def test_executor_reaches_bimanual_pose_and_yaw(env):
-    from mindmap.sim.executor import execute_keypose
-    from mindmap.sim.humanoid.gr1 import hand_quat
+    from mindmap.tasks.executor import execute_keypose
+    from mindmap.tasks.humanoid.gr1 import hand_quat
     env.reset(1)
     s = env.robot_state()
     pos = s.pos + np.array([[0.06, -0.04, 0.05], [0.04, 0.05, 0.03]])
@@ -81,7 +81,7 @@ def test_executor_reaches_bimanual_pose_and_yaw(env):
 
 
 def test_draw_bin_place_is_the_bin_an_episode_gets(env):
-    from mindmap.sim.humanoid.stick_in_bin import draw_bin_place
+    from mindmap.tasks.humanoid.stick_in_bin import draw_bin_place
     for seed in (3, 1000001):  # tools replay eval seeds' bins without building the scene
         env.reset(seed)
         centre, side = draw_bin_place(np.random.default_rng(seed))
@@ -93,9 +93,10 @@ def test_grasp_depth_slides_the_experts_grasp_along_the_palm_normal(env):
     """task.grasp_depth moves the expert's slide-in (pre-grasp and grasp) by that many metres along the grasping
     hand's palm normal and leaves the rest of the plan alone; the arm tasks reject it."""
     from dataclasses import replace
+
     from mindmap.config import ConfigError
-    from mindmap.sim import get_task
-    from mindmap.sim.humanoid.gr1 import GRASP_YAW, palm_normal
+    from mindmap.tasks import get_task
+    from mindmap.tasks.humanoid.gr1 import GRASP_YAW, palm_normal
     from mindmap.variants import build_config
 
     def plan(depth):
@@ -121,7 +122,7 @@ def test_grasp_depth_slides_the_experts_grasp_along_the_palm_normal(env):
 
 def test_a_closed_hand_on_the_stick_in_the_bin_is_not_a_success(env, monkeypatch):
     """robosuite's grasp check misses part of the GR1 hands' holds: a hand commanded closed and touching the
-    stick still holds it (config.SUCCESS_VERSIONS 2), so a stick in the bin counts only once it is let go of."""
+    stick still holds it (its success_version 2), so a stick in the bin counts only once it is let go of."""
     env.reset(3)
     env.set_free_pose(env.stick, env.bin_centre)
     env.sim.forward()

@@ -28,8 +28,7 @@ def test_cpu_sweep_is_the_two_stage_protocol_by_default(capsys):
     """--preset cpu warm-starts 9000 iterations from the preset's 3000 (the published two-stage protocol); a run
     that already starts from a checkpoint (as the earlier two-command protocol.sh gave one) is not warm-started
     twice."""
-    from mindmap.config import stage_hash
-    from mindmap.pipeline import stage_dir
+    from mindmap.cache import stage_dir, stage_hash
     from mindmap.variants import build_config
     first = stage_dir(build_config("mug_in_drawer", "mindmap", preset="cpu"), Path("runs"), "train")
     protocol = ["train.iterations=9000", f"train.init_from={first}"]
@@ -47,8 +46,8 @@ def test_cpu_cube_stacking_trains_48000_iterations_as_the_published_runs():
     """cube_stacking's cpu schedule is 3000 + 9000 + 12000 + 24000, each stage warm-started from the one before:
     the directories of the published seed-1 runs (results/cube_48k, made stage by stage with --set), so a sweep
     evaluates those checkpoints instead of training new ones; the other tasks keep 3000 + 9000."""
-    from mindmap.pipeline import stage_dir
-    from mindmap.sweep import training_stages, warm_start_iterations
+    from mindmap.cache import stage_dir
+    from mindmap.sweeps.warm_start import training_stages, warm_start_iterations
     from mindmap.variants import build_config, warm_start_schedule
     assert warm_start_schedule("cpu", "mug_in_drawer") == (9000,) and warm_start_schedule("smoke", "cube_stacking") == ()
     published = {"mindmap": ["d24a39de17b6", "b9069c5eda6f", "f613465a2301", "effae16ee375"],
@@ -106,8 +105,8 @@ def test_protocol_script_is_the_cpu_sweep_for_one_run(tmp_path):
 
 def test_a_finished_row_from_another_config_is_an_error_not_a_skip(tmp_path, capsys):
     """After a preset or --set change, skipping the old row would table another config's number."""
-    from mindmap.config import stage_hash
-    from mindmap.results import append_run, run_row
+    from mindmap.cache import stage_hash
+    from mindmap.report import append_run, run_row
     from mindmap.variants import build_config
     csv_path = tmp_path / "runs.csv"
     run = ["ablations", "--preset", "smoke", "--tasks", "cube_stacking", "--variants", "mindmap", "--seeds", "0",
@@ -126,10 +125,9 @@ def test_a_finished_row_from_another_config_is_an_error_not_a_skip(tmp_path, cap
 def test_a_run_another_sweep_finished_is_reused_only_from_a_directory_named_by_reuse_from(tmp_path, capsys):
     """The ablations' mindmap rows are the paper sweep's runs (same config hash): taken, not rerun, when
     --reuse-from names the paper sweep; a results directory beside --out is never read on its own."""
-    from mindmap.config import stage_hash
-    from mindmap.pipeline import stage_dir
-    from mindmap.results import append_run, read_runs, run_row
-    from mindmap.sweep import published_runs, reuse_published
+    from mindmap.cache import stage_dir, stage_hash
+    from mindmap.report import append_run, read_runs, run_row
+    from mindmap.sweeps.reuse import published_runs, reuse_published
     from mindmap.variants import build_config
     paper, ablations, cache = tmp_path / "results" / "paper", tmp_path / "results" / "ablations", tmp_path / "cache"
     cfg = build_config("cube_stacking", "mindmap", 0, preset="smoke")
@@ -167,9 +165,9 @@ def test_a_run_another_sweep_finished_is_reused_only_from_a_directory_named_by_r
 def test_training_history_is_found_from_the_protocols_hashes_when_the_cache_is_gone(tmp_path):
     from dataclasses import replace
 
-    from mindmap.config import save_config
-    from mindmap.pipeline import stage_dir
-    from mindmap.sweep import training_stages, warm_start_iterations
+    from mindmap.cache import stage_dir
+    from mindmap.config_io import save_config
+    from mindmap.sweeps.warm_start import training_stages, warm_start_iterations
     from mindmap.variants import build_config
     cache = tmp_path / "runs"  # never written: only the names in init_from survive, as in a results/ copy
     first, second = training_stages(build_config("mug_in_drawer", "mindmap", seed=1), (9000,), cache)
@@ -211,7 +209,7 @@ def test_a_sweep_with_its_cache_elsewhere_gives_the_published_rows_hashes(tmp_pa
 
 def test_a_published_table_refuses_rows_from_uncommitted_code(tmp_path, monkeypatch, capsys):
     from mindmap import pipeline
-    from mindmap.sweep import PUBLISHED_DIR
+    from mindmap.sweeps.definition import PUBLISHED_DIR
     monkeypatch.setattr(pipeline, "loaded_commit", lambda: "abc1234-dirty")
     run = ["ablations", "--preset", "smoke", "--seeds", "0", "--cache", str(tmp_path / "cache")]
     target = PUBLISHED_DIR / "not-a-table-test"

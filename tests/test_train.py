@@ -3,10 +3,11 @@ import csv
 
 import pytest
 import torch
+from fixtures.synthetic_samples import SyntheticDataset
 
-from mindmap.policy.synthetic import SyntheticDataset
 from mindmap.policy.checkpoint import load_policy
-from mindmap.train import batch_indices, main, make_optimizer, train
+from mindmap.stages.train import batch_indices, make_optimizer, train
+from mindmap.train import main
 from mindmap.variants import build_config
 
 torch.set_num_threads(1)
@@ -85,7 +86,7 @@ def test_resume_after_kill_is_identical(tmp_path):
 
 
 def test_optimizer_groups_and_lr_decay():
-    from mindmap.train import build_policy
+    from mindmap.policy.checkpoint import build_policy
     cfg = tiny_cfg(iterations=100)
     policy = build_policy(cfg, C, 1, False, WS)
     optimizer, scheduler = make_optimizer(policy, cfg)

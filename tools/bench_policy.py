@@ -8,14 +8,20 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+from pathlib import Path
 
 import torch
 from torch.utils.data import default_collate
 
 from mindmap.policy.model import describe_parameters
-from mindmap.policy.synthetic import SyntheticDataset
-from mindmap.train import build_policy, make_optimizer
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' synthetic fixtures
+from fixtures.synthetic_samples import SyntheticDataset
+
+from mindmap.policy.checkpoint import build_policy
+from mindmap.stages.train import make_optimizer
 from mindmap.variants import build_config
 
 # token counts per preset: (rgbd tokens, reconstruction tokens, feature dim C)

@@ -19,6 +19,7 @@ import argparse
 import os
 import sys
 import time
+from pathlib import Path
 
 if "--omp-threads" in sys.argv:  # OpenMP reads this once, at open3d's import: set it before
     os.environ["OMP_NUM_THREADS"] = sys.argv[sys.argv.index("--omp-threads") + 1]
@@ -29,7 +30,9 @@ import torch  # noqa: E402
 
 from mindmap.config import ReconstructionConfig
 from mindmap.reconstruction import FeatureTSDF
-from mindmap.reconstruction.synthetic import intrinsics_matrix, orbit_poses, render, tabletop_scene
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' synthetic fixtures
+from fixtures.synthetic_scene import intrinsics_matrix, orbit_poses, render, tabletop_scene
 
 _TSDF = o3d.pipelines.integration
 

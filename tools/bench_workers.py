@@ -18,10 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mindmap.config import from_json
-from mindmap.data.builder import build_dataset, load_meta
+from mindmap.config_io import from_json
+from mindmap.data.dataset import load_meta
 from mindmap.data.demo_file import episode_differences, list_episodes, read_episode
-from mindmap.demos import generate_demos
+from mindmap.stages.dataset import build_dataset
+from mindmap.stages.demos import generate_demos
 from mindmap.variants import build_config
 
 

@@ -19,8 +19,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mindmap.atomic import save_figure  # noqa: E402
 from mindmap.policy.model import POSITION_WEIGHT  # noqa: E402
+from mindmap.report.plots import save_figure  # noqa: E402
 
 
 def read_log(path: Path) -> dict:
@@ -38,8 +38,8 @@ def running_mean(x: np.ndarray, window: int) -> np.ndarray:
 def warm_start_offset(run: Path) -> int:
     """Iterations of the stages this run was warm-started from (train.init_from, followed back), so a later stage
     is drawn after the earlier ones; 0 for a run trained from scratch or whose parent is gone."""
-    from mindmap.config import load_config
-    from mindmap.sweep import warm_start_iterations
+    from mindmap.config_io import load_config
+    from mindmap.sweeps.warm_start import warm_start_iterations
     return warm_start_iterations(load_config(run))[0] if (run / "config.json").is_file() else 0
 
 

@@ -17,11 +17,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mindmap.atomic import save_figure  # noqa: E402
 from mindmap.data.demo_file import read_episode  # noqa: E402
 from mindmap.data.tokens import TokenBuilder  # noqa: E402
 from mindmap.reconstruction.export import pca_colors  # noqa: E402
-from mindmap.sim import get_task  # noqa: E402
+from mindmap.report.plots import save_figure  # noqa: E402
+from mindmap.tasks import get_task  # noqa: E402
 from mindmap.variants import build_config  # noqa: E402
 
 
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     cfg = build_config(args.task, preset=args.preset, overrides=["features.dim=0", *args.overrides])
     demo = args.demo
     if demo is None:
-        from mindmap.demos import generate_demos
+        from mindmap.stages.demos import generate_demos
         demo = generate_demos(cfg, Path(tempfile.mkdtemp()), num=1)[0]
     episode = read_episode(demo)
     verts, feats, rgb = reconstruct(cfg, episode)

@@ -18,9 +18,8 @@ def render_pictures(task: str, size: int = 256, seed: int = 0, out_dir: str | Pa
     matplotlib.use("Agg")
     import matplotlib.image as mpimg
 
-    from mindmap.config import task_config
-    from mindmap.sim import get_task
-    from mindmap.sim.executor import execute_keypose
+    from mindmap.tasks import get_task, task_config
+    from mindmap.tasks.executor import execute_keypose
 
     spec = get_task(task)
     cfg = replace(task_config(task), image_size=size)

@@ -16,10 +16,10 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from mindmap import results
+from mindmap import report
 from mindmap.atomic import atomic_write_text
 
-# Published success rates in percent (100 episodes per task), copied from shared/REFERENCE.md,
+# Published success rates in percent (100 episodes per task), copied from the paper's Tables 1 and 2,
 # section "Published results". None = not reported by the paper. "humanoid_average" is the
 # value in parentheses in the paper's average column (mean over Drill in Box and Stick in Bin).
 PUBLISHED = {
@@ -44,11 +44,11 @@ PUBLISHED = {
 NOT_RUNNABLE = {"groot_n1": "GR00T N1 (fine-tuned, ~2B parameters) has no offline weights and is far too "
                             "large for this machine: not runnable here, published numbers only."}
 HUMANOID_TASKS = ("drill_in_box", "stick_in_bin")
-CPU_PRESET = "cpu"  # the preset whose results live in results/<sweep>/ (mindmap.sweep.default_out_dir)
+CPU_PRESET = "cpu"  # the preset whose results live in results/<sweep>/ (mindmap.sweeps.definition.default_out_dir)
 # Rows counted under an older success rule, moved out of their sweep's directory: they stand in only for the
 # (variant, task, seed) runs not yet remade, and the table's notes list them.
 SUPERSEDED = {"paper-success1": "upper bounds, counted before a humanoid success needed the object let go of "
-                                "(config.SUCCESS_VERSIONS 2)"}
+                                "(success rule version 2)"}
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ def load_sweeps(root: Path, preset: str) -> dict[str, tuple[Path, list[dict]]]:
     loaded = {}
     for sweep in ("paper", "ablations", *SUPERSEDED):
         path = sweep_dir(root, sweep, preset) / "runs.csv"
-        loaded[sweep] = (path, results.read_runs(path))
+        loaded[sweep] = (path, report.read_runs(path))
     return loaded
 
 
@@ -106,11 +106,11 @@ def rows_for(table: PaperTable, loaded: dict) -> tuple[list[dict], list[str]]:
         for r in extra:
             seeds.setdefault((r["variant"], r["task"]), set()).add(r["seed"])
         if sweep in SUPERSEDED and seeds:
-            runs = [f"{v} × {results.task_title(t)} (seeds {' '.join(map(str, sorted(s)))})"
+            runs = [f"{v} × {report.task_title(t)} (seeds {' '.join(map(str, sorted(s)))})"
                     for (v, t), s in sorted(seeds.items())]
             borrowed.append(f"runs taken from {path}: {', '.join(runs)}: {SUPERSEDED[sweep]}")
         elif seeds:
-            borrowed.append(f"cells taken from {path}: " + ", ".join(f"{v} × {results.task_title(t)}"
+            borrowed.append(f"cells taken from {path}: " + ", ".join(f"{v} × {report.task_title(t)}"
                                                                        for v, t in sorted(seeds)))
     return merged, borrowed
 
@@ -118,18 +118,18 @@ def rows_for(table: PaperTable, loaded: dict) -> tuple[list[dict], list[str]]:
 # ---------------------------------------------------------------- markdown
 
 def published_cell(value: int | None, humanoid: int | None = None) -> str:
-    text = results.MISSING if value is None else f"{value} %"
+    text = report.MISSING if value is None else f"{value} %"
     return text + (f" (humanoid {humanoid} %)" if humanoid is not None else "")
 
 
 def table_markdown(table: PaperTable, rows: list[dict], notes: list[str]) -> str:
     """One comparison table: per column our cell (mean ± std [Wilson]) beside the published value."""
     variants = [v for v, _ in table.rows]
-    ours = results.aggregate(rows, variants, list(table.tasks))
+    ours = report.aggregate(rows, variants, list(table.tasks))
     humanoid = [t for t in table.tasks if t in HUMANOID_TASKS]
     # the paper's average column also gives the humanoid-only average, where the table mixes both kinds
-    ours_humanoid = results.aggregate(rows, variants, humanoid) if 0 < len(humanoid) < len(table.tasks) else None
-    columns = ["average"] + [results.task_title(t) for t in table.tasks]
+    ours_humanoid = report.aggregate(rows, variants, humanoid) if 0 < len(humanoid) < len(table.tasks) else None
+    columns = ["average"] + [report.task_title(t) for t in table.tasks]
     lines = [f"## {table.title}", "",
              "| method | " + " | ".join(f"{c} (ours) | {c} (paper)" for c in columns) + " |",
              "|---" * (2 * len(columns) + 1) + "|"]
@@ -142,7 +142,7 @@ def table_markdown(table: PaperTable, rows: list[dict], notes: list[str]) -> str
             our_cells = ["not runnable here"] + ["n/a"] * len(table.tasks)
         else:
             our_cells = [_our_average(ours, ours_humanoid, variant, len(table.tasks))]
-            our_cells += [results.format_cell(ours.cells[(variant, t)]) for t in table.tasks]
+            our_cells += [report.format_cell(ours.cells[(variant, t)]) for t in table.tasks]
             missing += _missing_cells(ours, variant, table.tasks)
         pairs = [f"{o} | {p}" for o, p in zip(our_cells, paper_cells)]
         lines.append(f"| {label} | " + " | ".join(pairs) + " |")
@@ -150,30 +150,30 @@ def table_markdown(table: PaperTable, rows: list[dict], notes: list[str]) -> str
     return "\n".join(lines) + "\n"
 
 
-def _missing_cells(ours: results.Table, variant: str, tasks: tuple[str, ...]) -> list[str]:
+def _missing_cells(ours: report.Table, variant: str, tasks: tuple[str, ...]) -> list[str]:
     """`variant × Task` for cells without a finished run; one entry when the whole row is missing."""
     cells = [ours.cells[(variant, t)] for t in tasks]
     if not any(c.has_data for c in cells) and not any(c.failed for c in cells):
         return [f"{variant} (all tasks)"]
-    return [f"{variant} × {results.task_title(t)}" + (f" ({c.failed} failed)" if c.failed else "")
+    return [f"{variant} × {report.task_title(t)}" + (f" ({c.failed} failed)" if c.failed else "")
             for t, c in zip(tasks, cells) if not c.has_data]
 
 
-def _our_average(ours: results.Table, ours_humanoid: results.Table | None, variant: str, n_tasks: int) -> str:
+def _our_average(ours: report.Table, ours_humanoid: report.Table | None, variant: str, n_tasks: int) -> str:
     covered = ours.average_tasks[variant]
-    text = results.format_cell(ours.average[variant], f" ({covered}/{n_tasks} tasks)" if 0 < covered < n_tasks else "")
+    text = report.format_cell(ours.average[variant], f" ({covered}/{n_tasks} tasks)" if 0 < covered < n_tasks else "")
     if ours_humanoid is not None and ours_humanoid.average[variant].has_data:
-        text += f" (humanoid {results.percent(ours_humanoid.average[variant].mean)} %)"
+        text += f" (humanoid {report.percent(ours_humanoid.average[variant].mean)} %)"
     return text
 
 
-def _notes(table: PaperTable, ours: results.Table, missing: list[str], notes: list[str]) -> list[str]:
+def _notes(table: PaperTable, ours: report.Table, missing: list[str], notes: list[str]) -> list[str]:
     lines = []
     for variant, _ in table.rows:
         if variant in NOT_RUNNABLE:
             lines.append(f"- {NOT_RUNNABLE[variant]}")
     if missing:
-        lines.append(f"- missing runs ({results.MISSING}): " + ", ".join(missing))
+        lines.append(f"- missing runs ({report.MISSING}): " + ", ".join(missing))
     if ours.failures:
         lines.append(f"- failed runs: {len(ours.failures)} (not counted; a resumed sweep retries them)")
     lines += [f"- {n}" for n in notes]
@@ -181,7 +181,7 @@ def _notes(table: PaperTable, ours: results.Table, missing: list[str], notes: li
 
 
 LEGEND = ("Ours: mean success over seeds ± sample std over seeds [95 % Wilson interval on pooled episodes]; "
-          "average = mean of the task means. Paper: 100 episodes per task (shared/REFERENCE.md). Our tasks "
+          "average = mean of the task means. Paper: 100 episodes per task (its Tables 1 and 2). Our tasks "
           "are robosuite/MuJoCo analogues of the paper's IsaacLab tasks, trained at the preset's scale, "
           "so compare trends and orderings, not absolute values.")
 

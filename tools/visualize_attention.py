@@ -24,9 +24,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from mindmap.atomic import save_figure  # noqa: E402
-from mindmap.evaluate import PolicyActor, checkpoint_config, make_actor, run_episode  # noqa: E402
 from mindmap.policy.model import token_streams  # noqa: E402
+from mindmap.report.plots import save_figure  # noqa: E402
+from mindmap.stages.evaluate import PolicyActor, checkpoint_config, make_actor, run_episode  # noqa: E402
 
 
 class AttentionProbe:

@@ -1,4 +1,4 @@
-"""torch Dataset over a built dataset directory (see mindmap.data.builder and mindmap.data.sample).
+"""A built dataset directory read back (see mindmap.stages.dataset for its layout, mindmap.data.sample for a sample).
 
 Each item is a dict of float32 / bool tensors in the schema of mindmap.data.sample; shapes are
 fixed per dataset: rgbd (Nr = h*w feature pixels), mesh (Nm = reconstruction.num_vertices),
@@ -6,13 +6,23 @@ ext (Ne = h*w, only when the dataset was built with the external camera).
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from mindmap.data.builder import load_meta, split_episodes
+
+def load_meta(dataset_dir: Path) -> dict:
+    return json.loads((Path(dataset_dir) / "meta.json").read_text())
+
+
+def split_episodes(seeds: list[int], val_fraction: float) -> tuple[list[int], list[int]]:
+    """Deterministic split by episode: the last ceil(val_fraction * n) seeds (sorted) validate."""
+    seeds = sorted(seeds)
+    n_val = min(len(seeds) - 1, int(np.ceil(val_fraction * len(seeds)))) if len(seeds) > 1 else 0
+    return seeds[:len(seeds) - n_val], seeds[len(seeds) - n_val:]
 
 
 class KeyposeDataset(Dataset):

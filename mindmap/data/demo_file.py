@@ -23,6 +23,7 @@ plus one whenever a keypose is reached. Optional /keyposes/phase (K,) strings la
 from __future__ import annotations
 
 import io
+import json
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -104,7 +105,7 @@ def episode_differences(a: Episode, b: Episode) -> list[str]:
 
 
 def episode_from_record(rec, num_eef: int, has_head: bool) -> Episode:
-    """Convert a mindmap.sim.executor.EpisodeRecord (recorded with record=True) into an Episode."""
+    """Convert a mindmap.tasks.executor.EpisodeRecord (recorded with record=True) into an Episode."""
     def stack(kps, attr):
         return np.stack([np.asarray(getattr(k, attr), dtype=np.float32) for k in kps])
     return Episode(
@@ -208,3 +209,9 @@ def episode_filename(seed: int) -> str:
 def list_episodes(directory: str | Path) -> list[Path]:
     """Finished episode files in `directory`, sorted by seed (in-progress .tmp files are skipped)."""
     return sorted(Path(directory).glob("episode_*.h5"))
+
+
+def load_skipped(out_dir: Path) -> dict[str, str]:
+    """{seed as a string: why its expert failed} from out_dir/skipped.json; {} when no seed was skipped."""
+    path = out_dir / "skipped.json"
+    return json.loads(path.read_text()) if path.exists() else {}

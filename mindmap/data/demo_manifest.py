@@ -1,8 +1,7 @@
 """Per-demo manifest of a demo directory, and a diff of two manifests (which demos differ across machines).
 
-    python -m mindmap.data.demo_manifest write --demos runs/demos/stick_in_bin-056e01a367bc \
-        --out results/paper/demo_manifests/stick_in_bin-056e01a367bc.csv
-    python -m mindmap.data.demo_manifest compare OLD.csv NEW.csv
+    python tools/demo_manifest.py write --demos runs/demos/stick_in_bin-056e01a367bc --out manifest.csv
+    python tools/demo_manifest.py compare OLD.csv NEW.csv
 
 A sweep writes one for each demo set its runs used, results/<sweep>/demo_manifests/<demo dir>.csv, and
 <demo dir>-<build digest>.csv beside it for another build of that set that differs (another machine's).
@@ -15,19 +14,15 @@ on HDF5 compression or file timestamps. `compare` exits 0 when the manifests mat
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import functools
 import hashlib
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from mindmap.atomic import atomic_write_csv
-from mindmap.cli import add_verbosity_arguments, apply_verbosity
-from mindmap.data.demo_file import CAMERA_FIELDS, list_episodes, read_episode
-from mindmap.demos import load_skipped
+from mindmap.data.demo_file import CAMERA_FIELDS, list_episodes, load_skipped, read_episode
 
 COLUMNS = ("seed", "status", "frames", "keyposes", "last_step", "state_sha", "image_sha", "reason")
 STATE_FIELDS = ("eef_pos", "eef_quat", "closedness", "head_yaw", "step",
@@ -81,7 +76,7 @@ def _rows_once(demos: str) -> tuple[dict, ...]:
 
 def archive_manifest(demos: Path, dest: Path) -> Path:
     """dest/<demo dir name>.csv for `demos`. Where that file holds another build of the same demo set (the same
-    configs give other demos on another machine's CPU, session 30), dest/<demo dir name>-<build digest>.csv."""
+    configs give other demos on another machine's CPU), dest/<demo dir name>-<build digest>.csv."""
     rows = _rows_once(str(demos))
     digest = build_digest(rows)
     out = Path(dest) / f"{Path(demos).name}.csv"
@@ -112,35 +107,3 @@ def differences(old: dict[int, dict], new: dict[int, dict]) -> list[str]:
         if changed:
             lines.append(f"seed {seed}: " + "; ".join(changed))
     return lines
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    write = sub.add_parser("write", help="manifest of one demo directory")
-    write.add_argument("--demos", type=Path, required=True)
-    write.add_argument("--out", type=Path, required=True)
-    compare = sub.add_parser("compare", help="seeds whose rows differ between two manifests")
-    compare.add_argument("old", type=Path)
-    compare.add_argument("new", type=Path)
-    add_verbosity_arguments(parser)
-    args = parser.parse_args(argv)
-    apply_verbosity(args)
-    try:
-        if args.command == "write":
-            rows = manifest_rows(args.demos)
-            write_manifest(args.out, rows)
-            demos = sum(r["status"] == "demo" for r in rows)
-            print(f"{args.out}: {demos} demos, {len(rows) - demos} skipped seeds, "
-                  f"{sum(int(r['frames']) for r in rows if r['status'] == 'demo')} frames")
-            return 0
-        lines = differences(read_manifest(args.old), read_manifest(args.new))
-    except (OSError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print("\n".join(lines) if lines else "identical")
-    return 1 if lines else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -13,7 +13,7 @@ from mindmap.features import FeatureExtractor, feature_pixel_centres, make_extra
 from mindmap.features.pca import PCA
 from mindmap.policy.geometry import quat_to_rot6d
 from mindmap.reconstruction import FeatureTSDF, sample_vertices
-from mindmap.sim.api import TaskSpec
+from mindmap.tasks.api import TaskSpec
 
 
 def backproject_feature_pixels(depth: np.ndarray, features: np.ndarray, intrinsics: np.ndarray,

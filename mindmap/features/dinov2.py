@@ -18,10 +18,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mindmap.errors import MissingDependencyError
-
 from mindmap.config import FeaturesConfig
-from mindmap.features import FeatureExtractor, to_input_tensor
+from mindmap.errors import MissingDependencyError
+from mindmap.features.base import FeatureExtractor, to_input_tensor
 from mindmap.registry import EXTRACTORS
 
 PATCH, DIM, DEPTH, HEADS, MLP, TABLE = 14, 384, 12, 6, 1536, 37  # ViT-S/14; 37x37 table = 518 px

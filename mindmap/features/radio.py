@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from mindmap.config import FeaturesConfig
-from mindmap.features import FeatureExtractor, to_input_tensor
+from mindmap.features.base import FeatureExtractor, to_input_tensor
 from mindmap.registry import EXTRACTORS
 
 HUB_REPO = "NVlabs/RADIO"

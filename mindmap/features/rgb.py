@@ -13,7 +13,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mindmap.features import FeatureExtractor, to_input_tensor
+from mindmap.features.base import FeatureExtractor, to_input_tensor
 from mindmap.registry import EXTRACTORS
 
 

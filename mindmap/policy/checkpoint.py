@@ -11,7 +11,8 @@ from pathlib import Path
 
 import torch
 
-from mindmap.config import ExperimentConfig, from_dict, load_config
+from mindmap.config import ExperimentConfig
+from mindmap.config_io import from_dict, load_config
 from mindmap.errors import CorruptFileError
 from mindmap.policy.model import Policy
 

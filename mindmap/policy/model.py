@@ -29,7 +29,7 @@ from mindmap.config import DiffusionConfig, ModelConfig
 from mindmap.data.sample import TOKEN_STREAMS
 from mindmap.policy.attention import AttentionLayer
 from mindmap.policy.fps import farthest_point_sample
-from mindmap.policy.geometry import rot6d_to_matrix, matrix_to_rot6d, matrix_to_quat
+from mindmap.policy.geometry import matrix_to_quat, matrix_to_rot6d, rot6d_to_matrix
 from mindmap.policy.schedules import NoiseSchedule, inference_timesteps
 
 POSITION_WEIGHT, ROTATION_WEIGHT = 30.0, 10.0  # loss weights of 3D Diffuser Actor / mindmap

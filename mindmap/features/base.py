@@ -1,0 +1,104 @@
+"""The extractor interface every feature extractor implements, input checks, and make_extractor."""
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from mindmap.config import FeaturesConfig
+from mindmap.registry import EXTRACTORS
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def check_rgb(rgb) -> np.ndarray:
+    """Validate the `rgb` argument: a uint8 ndarray (B, H, W, 3); ValueError names it otherwise."""
+    if not isinstance(rgb, np.ndarray):
+        raise ValueError(f"rgb: expected a numpy uint8 array (B, H, W, 3), got {type(rgb).__name__}")
+    if rgb.dtype != np.uint8:
+        raise ValueError(f"rgb: expected dtype uint8 (B, H, W, 3), got {rgb.dtype}")
+    if rgb.ndim != 4 or rgb.shape[-1] != 3 or rgb.shape[1] < 1 or rgb.shape[2] < 1:
+        raise ValueError(f"rgb: expected shape (B, H, W, 3), got {rgb.shape}")
+    return rgb
+
+
+def to_input_tensor(rgb: np.ndarray, size: int, normalize: bool) -> torch.Tensor:
+    """uint8 (B, H, W, 3) -> float32 (B, 3, size, size) in [0, 1] (ImageNet-normalised if asked).
+
+    Antialiased bilinear resize so downscaling a large frame does not alias fine texture.
+    """
+    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float().div_(255.0)
+    if x.shape[-2:] != (size, size):
+        x = F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False, antialias=True)
+    if normalize:
+        mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
+        std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+        x = (x - mean) / std
+    return x
+
+
+def feature_pixel_centres(h: int, w: int, height: int, width: int) -> np.ndarray:
+    """Image-pixel (x, y) centres (h, w, 2) float32 of an h x w feature grid over a height x width image."""
+    xs = (np.arange(w, dtype=np.float32) + 0.5) * (width / w)
+    ys = (np.arange(h, dtype=np.float32) + 0.5) * (height / h)
+    return np.stack(np.meshgrid(xs, ys), axis=-1)
+
+
+class FeatureExtractor:
+    """Base class. Subclasses set `stride` (input pixels per feature pixel) and `dim` (C)
+    and implement `_forward(x uint8 (b, H, W, 3)) -> float32 tensor (b, h, w, C)`."""
+
+    name: str = "base"
+    stride: int = 1
+    dim: int = 0
+
+    def __init__(self, cfg: FeaturesConfig):
+        self._check_input_size(cfg.input_size)
+        if cfg.batch_size < 1:
+            raise ValueError(f"batch_size={cfg.batch_size}: must be >= 1")
+        self.cfg = cfg
+        self.input_size = cfg.input_size
+        self.batch_size = cfg.batch_size
+
+    def _check_input_size(self, input_size: int) -> None:
+        if input_size <= 0 or input_size % self.stride:
+            raise ValueError(f"input_size={input_size}: must be a positive multiple of the "
+                             f"{self.name} stride {self.stride}")
+
+    def resized(self, input_size: int) -> FeatureExtractor:
+        """The same model fed input_size x input_size images: a shallow copy, so the weights are shared."""
+        self._check_input_size(input_size)
+        other = copy.copy(self)
+        other.cfg, other.input_size = replace(self.cfg, input_size=input_size), input_size
+        return other
+
+    @property
+    def grid(self) -> tuple[int, int]:
+        """(h, w) of the feature map for any input image."""
+        n = self.input_size // self.stride
+        return n, n
+
+    def extract(self, rgb: np.ndarray) -> np.ndarray:
+        """uint8 (B, H, W, 3) -> float32 (B, h, w, C), processed in chunks of `batch_size`."""
+        check_rgb(rgb)
+        h, w = self.grid
+        out = np.empty((rgb.shape[0], h, w, self.dim), dtype=np.float32)
+        with torch.inference_mode():
+            for start in range(0, rgb.shape[0], self.batch_size):
+                chunk = rgb[start:start + self.batch_size]
+                out[start:start + len(chunk)] = self._forward(chunk).numpy()
+        return out
+
+    __call__ = extract
+
+    def _forward(self, rgb: np.ndarray) -> torch.Tensor:
+        raise NotImplementedError
+
+
+def make_extractor(cfg: FeaturesConfig) -> FeatureExtractor:
+    """Build the extractor named by `cfg.extractor` (RegistryError lists the known names)."""
+    return EXTRACTORS.get(cfg.extractor)(cfg)

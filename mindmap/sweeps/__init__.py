@@ -1,0 +1,1 @@
+"""Sweeps: a sweep definition planned into run configs, staged training, reuse of finished rows, launchers."""

@@ -33,6 +33,16 @@ def add_config_arguments(parser: argparse.ArgumentParser, default_preset: str = 
     add_verbosity_arguments(parser)
 
 
+def add_warm_start_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    from mindmap.variants import TASK_WARM_START_ITERATIONS, WARM_START_ITERATIONS
+    defaults = [f"--preset {p}: {' '.join(map(str, its))}" for p, its in WARM_START_ITERATIONS.items()]
+    defaults += [f"{p} {t}: {' '.join(map(str, its))}" for (p, t), its in TASK_WARM_START_ITERATIONS.items()]
+    parser.add_argument("--warm-start", type=int, nargs="+", metavar="ITERATIONS",
+                        help=f"train {what} in stages, as the published cpu tables: the preset's iterations, then "
+                             "each ITERATIONS more warm-started from the stage before (the last stage counts); "
+                             f"default per preset and task ({'; '.join(defaults)}), 0 = one stage")
+
+
 def load_imports(args: argparse.Namespace) -> None:
     """Apply the shared arguments: the verbosity, then the --import modules."""
     apply_verbosity(args)

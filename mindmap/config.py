@@ -55,7 +55,8 @@ def check_ranges(obj) -> None:
 
 @dataclass(frozen=True)
 class TaskConfig:
-    name: str = "cube_stacking"
+    """What the demonstrations are: the task, how many, and how they are recorded (the demos stage)."""
+    name: str = "cube_stacking"      # a registered task: cube_stacking, mug_in_drawer, drill_in_box, stick_in_bin
     num_demos: int = 100              # successful expert demonstrations to record
     demo_seed_offset: int = 0         # demo episode i uses seed demo_seed_offset + i
     image_size: int = 128             # ego (and external) camera H = W in pixels
@@ -77,17 +78,18 @@ class TaskConfig:
 
 @dataclass(frozen=True)
 class ReconstructionConfig:
+    """The featurized TSDF (the spatial memory) and the map tokens sampled from it (the dataset stage)."""
     voxel_size: float = 0.01          # metres
     truncation_voxels: int = 4        # truncation band = truncation_voxels * voxel_size
     blend_alpha: float = 1.0          # f <- alpha * measured + (1 - alpha) * f
     depth_min: float = 0.1            # metres; nearer pixels (gripper fingers) are dropped
     depth_max: float = 3.0            # metres
-    feature_dtype: Literal["float16", "float32"] = "float16"
-    crop_to_workspace: bool = True
+    feature_dtype: Literal["float16", "float32"] = "float16"  # storage of the feature voxel grid
+    crop_to_workspace: bool = True    # keep only vertices inside the task's workspace box
     num_vertices: int = 2048          # reconstruction tokens sampled per timestamp
     sample_stride: int = 1            # dataset: a sample every this many recorded frames
     # ... plus every frame on which a keypose was reached: the states a closed-loop policy decides in
-    # (with stride 2, 65 % of stick_in_bin's decision frames were never trained on; results/ANALYSIS.md)
+    # (with stride 2, 65 % of stick_in_bin's decision frames were never trained on; docs/findings.md, section 11)
     keep_decision_frames: bool = False
 
     SECTION: ClassVar[str] = "reconstruction"
@@ -103,10 +105,11 @@ class ReconstructionConfig:
 
 @dataclass(frozen=True)
 class FeaturesConfig:
-    extractor: Literal["dinov2_vits14", "rgb", "radio"] = "dinov2_vits14"
+    """The frozen vision features: which extractor, its input size, and the PCA reduction (the dataset stage)."""
+    extractor: Literal["dinov2_vits14", "rgb", "radio"] = "dinov2_vits14"  # rgb: colour only (the no_vfm variant)
     input_size: int = 224             # pixels fed to the VFM (a multiple of its patch size)
     dim: int = 0                      # PCA channels before fusion; 0 keeps full features
-    batch_size: int = 16
+    batch_size: int = 16              # images per extractor call
     append_colour: bool = False       # add each feature cell's mean RGB after the PCA (DINOv2 is colour-jitter trained)
 
     SECTION: ClassVar[str] = "features"
@@ -118,12 +121,14 @@ class FeaturesConfig:
 
 @dataclass(frozen=True)
 class ModelConfig:
+    """The 3D Diffuser Actor-style denoiser and the token streams it reads (the train stage)."""
+    # token streams: rgbd = the current ego RGB-D frame, mesh = the reconstruction (map) tokens
     inputs: Literal["rgbd", "mesh", "rgbd_and_mesh"] = "rgbd_and_mesh"
     external_camera: bool = False     # privileged_camera: add the external camera's RGB-D tokens
     external_without_robot: bool = False  # drop external tokens whose cell shows the robot (no arm shortcut)
     external_grid_scale: int = 1      # external token grid in multiples of the ego's (VFM input scale x input_size)
-    embedding_dim: int = 120
-    num_heads: int = 8
+    embedding_dim: int = 120          # token width D of every attention layer
+    num_heads: int = 8                # attention heads (embedding_dim must be a multiple)
     history: int = 3                  # K past keyposes as proprioception
     num_history_layers: int = 3       # gripper-history cross-attention layers
     num_cross_layers: int = 2         # action -> context cross-attention layers
@@ -144,11 +149,12 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class DiffusionConfig:
-    train_steps: int = 100
-    inference_steps: int = 100
-    sampler: Literal["ddpm", "ddim"] = "ddpm"
-    position_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "scaled_linear"
-    rotation_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "squaredcos_cap_v2"
+    """The denoising schedules of training and the sampler of evaluation."""
+    train_steps: int = 100            # diffusion timesteps T of training
+    inference_steps: int = 100        # denoising steps per decision at evaluation
+    sampler: Literal["ddpm", "ddim"] = "ddpm"  # evaluation only: ddpm (stochastic) or ddim (deterministic)
+    position_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "scaled_linear"  # noise betas: position
+    rotation_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "squaredcos_cap_v2"  # and rotation
 
     SECTION: ClassVar[str] = "diffusion"
     RANGES: ClassVar[dict] = {"train_steps": count(1), "inference_steps": count(1)}
@@ -162,15 +168,16 @@ class DiffusionConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    iterations: int = 100_000
-    batch_size: int = 32
-    lr: float = 1e-4
-    weight_decay: float = 5e-4
+    """Optimisation (AdamW, linear LR decay), validation and warm starts (the train stage)."""
+    iterations: int = 100_000         # optimiser steps of this training stage
+    batch_size: int = 32              # samples per step
+    lr: float = 1e-4                  # AdamW learning rate at the start
+    weight_decay: float = 5e-4        # AdamW weight decay
     lr_decay_fraction: float = 0.75   # linear decay to lr_final_scale over this share of iterations
-    lr_final_scale: float = 0.5
-    val_every: int = 1000
+    lr_final_scale: float = 0.5       # the LR ends at lr * lr_final_scale
+    val_every: int = 1000             # validate (and write best.pt / last.pt) every this many steps
     val_fraction: float = 0.1         # share of episodes held out for validation
-    num_threads: int = 2
+    num_threads: int = 2              # torch intra-op threads (fixed: float sums depend on it)
     init_from: str = ""               # checkpoint dir (its best.pt) or .pt file whose weights start training;
                                       # the optimiser and LR schedule start fresh ("train further")
 
@@ -185,7 +192,8 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    episodes: int = 100
+    """Closed-loop evaluation in the simulator (the eval stage)."""
+    episodes: int = 100               # episodes per run, seeds seed_offset, seed_offset + 1, ...
     seed_offset: int = 1_000_000      # eval seeds start here: disjoint from demo seeds by construction
     integrate_every: int = 1          # integrate the ego frame every k control steps (match record_every)
     max_steps: int = 500              # closed-loop episode cap in control steps
@@ -200,6 +208,7 @@ class EvalConfig:
 
 @dataclass(frozen=True)
 class ExperimentConfig:
+    """One run: a section per stage plus the run's name (task, variant, seed)."""
     task: TaskConfig = field(default_factory=TaskConfig)
     reconstruction: ReconstructionConfig = field(default_factory=ReconstructionConfig)
     features: FeaturesConfig = field(default_factory=FeaturesConfig)
@@ -207,9 +216,9 @@ class ExperimentConfig:
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
-    seed: int = 0
-    variant: str = "mindmap"
-    preset: str = "paper"
+    seed: int = 0                     # training seed (weights, batches, diffusion noise)
+    variant: str = "mindmap"          # the registered variant that built this config (mindmap/variants.py)
+    preset: str = "paper"             # the registered preset it started from: paper, cpu, smoke
 
     def __post_init__(self):
         if not count(0).allows(self.seed):

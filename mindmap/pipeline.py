@@ -14,6 +14,7 @@ from mindmap.checksums import write_manifest
 from mindmap.config import ExperimentConfig
 from mindmap.config_io import from_json, save_config
 from mindmap.data.dataset import KeyposeDataset, load_meta
+from mindmap.data.sample import PolicyShape
 from mindmap.report.store import git_commit, run_row
 from mindmap.stages.dataset import build_dataset
 from mindmap.stages.demos import damaged_demos, generate_demos
@@ -57,15 +58,13 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
         if (out / DONE).is_file():  # trained before, or by another process while this one waited
             return out
         data_dir = dataset_stage(cfg, root, progress)
-        meta = load_meta(data_dir)
         out.mkdir(parents=True, exist_ok=True)
         if (data_dir / "pca.npz").is_file():  # the checkpoint carries its feature reduction with it
             shutil.copyfile(data_dir / "pca.npz", out / "pca.npz")
         start = time.perf_counter()
         summary = train(cfg, KeyposeDataset(data_dir, "train", cfg.train.val_fraction),
                         KeyposeDataset(data_dir, "val", cfg.train.val_fraction), out,
-                        feature_dim=meta["feature_dim"], num_eef=meta["num_eef"], has_head=meta["has_head"],
-                        workspace=tuple(meta["workspace"]))
+                        PolicyShape.from_meta(load_meta(data_dir)))
         if not (out / "best.pt").is_file():  # never a finished-looking stage without its checkpoint
             raise RuntimeError(f"{out}: training ended without writing best.pt ({summary})")
         write_json(out / DONE, {"wall_s": time.perf_counter() - start, "dataset": str(data_dir), **summary})

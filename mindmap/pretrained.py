@@ -32,7 +32,8 @@ REASONS = {"wrong_target": "the mug went into the other drawer (the one holding 
 def evaluate_pretrained(job: tuple[str, int, str, int]) -> dict:
     """Launcher job (checkpoint dir, episodes, out dir, max_steps or 0): its episodes and, for a policy with
     memory, the rollout strip of its first success (or first episode)."""
-    from mindmap.report.rollout_strip import DecisionLog, draw
+    from mindmap.report.decisions import DecisionLog
+    from mindmap.report.rollout_strip import draw
     from mindmap.stages.evaluate import checkpoint_config, failure_counts, make_actor, run_episode, write_episodes_csv
     checkpoint, episodes, out, max_steps = job
     overrides = [f"eval.episodes={episodes}"] + ([f"eval.max_steps={max_steps}"] if max_steps else [])

@@ -1,7 +1,7 @@
 """One switch for bit-reproducible numerics on CPU, called by training, dataset building and evaluation.
 
 Two process-level settings changed closed-loop episodes although config, checkpoint and seed were the same
-(results/ANALYSIS.md, sessions 4 and 5):
+(docs/findings.md, section 9):
 - torch's oneDNN (mkldnn) kernels make results depend on the heap layout (31 against 29 decisions when the
   script around the policy only kept a list of arrays). Off; DINOv2 and a policy step are no slower.
 - numpy's OpenBLAS sums differently with 1 and 2 threads, and takes its thread count from OMP_NUM_THREADS

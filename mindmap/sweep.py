@@ -17,21 +17,13 @@ import sys
 from pathlib import Path
 
 from mindmap.cache import stage_hash
-from mindmap.cli import add_config_arguments, entry_point, load_imports
+from mindmap.cli import add_config_arguments, add_warm_start_argument, entry_point, load_imports
 from mindmap.config_io import to_json
 from mindmap.errors import ConfigError
 from mindmap.sweeps.definition import load_sweep, plan_runs
 from mindmap.sweeps.execute import execute
 from mindmap.sweeps.launchers import make_launcher
-from mindmap.sweeps.warm_start import training_stages
-from mindmap.variants import TASK_WARM_START_ITERATIONS, WARM_START_ITERATIONS, warm_start_schedule
-
-
-def _schedules_help() -> str:
-    """The default stage schedules, written from variants' tables so the help cannot go stale."""
-    presets = [f"--preset {p}: {' '.join(map(str, its))}" for p, its in WARM_START_ITERATIONS.items()]
-    tasks = [f"{p} {t}: {' '.join(map(str, its))}" for (p, t), its in TASK_WARM_START_ITERATIONS.items()]
-    return "; ".join(presets + tasks)
+from mindmap.sweeps.warm_start import stage_schedule, training_stages
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,10 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--launcher-opt", dest="launcher_options", action="append", default=[], metavar="KEY=VALUE",
                         help="slurm launcher option, repeatable: partition, timeout_min, cpus_per_task, "
                              "gpus_per_node, mem_gb, folder, cluster=local")
-    parser.add_argument("--warm-start", type=int, nargs="+", metavar="ITERATIONS",
-                        help="train each run in stages, as the published cpu tables: the preset's iterations, then "
-                             "each ITERATIONS more warm-started from the stage before (the row is the last stage); "
-                             f"default per preset and task ({_schedules_help()}), 0 = one stage")
+    add_warm_start_argument(parser, "each run")
     parser.add_argument("--allow-dirty", action="store_true",
                         help="write into a published table (under the repository's results/) although tracked code "
                              "has uncommitted changes; refused without it, since its rows could not be rebuilt")
@@ -72,14 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     load_imports(args)
     sweep = load_sweep(args.sweep)
     configs = plan_runs(sweep, args.preset, args.overrides, args.tasks, args.variants, args.seeds)
-    if args.warm_start not in (None, [0]) and min(args.warm_start) <= 0:
-        raise ConfigError(f"--warm-start {' '.join(map(str, args.warm_start))}: expected iterations per stage "
-                          "(positive numbers), or 0 alone for one stage")
     earlier, planned = {}, []  # earlier: a run's config JSON -> its earlier training stages' config JSON, in order
     for cfg in configs:
-        schedule = warm_start_schedule(args.preset, cfg.task.name) if args.warm_start is None else \
-            tuple(n for n in args.warm_start if n)  # [0]: one stage
-        *before, last = training_stages(cfg, schedule, args.cache)
+        *before, last = training_stages(cfg, stage_schedule(args.warm_start, args.preset, cfg.task.name), args.cache)
         earlier[to_json(last)] = tuple(to_json(c) for c in before)
         planned.append(last)
     configs = planned

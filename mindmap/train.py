@@ -1,6 +1,9 @@
-"""Train one run's policy: `python -m mindmap.train --task T --variant V --seed S [--preset P] [--set k=v]`.
+"""Train one run's policy, without evaluating it, into the stage cache where a sweep finds it:
 
-Its demos and dataset are made or reused in the stage cache first (mindmap.pipeline.train_stage).
+    python -m mindmap.train --task T --variant V --seed S [--preset P] [--set k=v] [--warm-start N ...]
+
+Its demos and dataset are made or reused first, then its training stages as the sweep trains them (the cpu
+preset: 3000 iterations, then 9000 more warm-started from them; mindmap.sweeps.warm_start).
 """
 from __future__ import annotations
 
@@ -8,15 +11,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from mindmap.cli import add_config_arguments, entry_point, load_imports
+from mindmap.cli import add_config_arguments, add_warm_start_argument, entry_point, load_imports
 from mindmap.pipeline import train_stage
+from mindmap.sweeps.warm_start import stage_schedule, training_stages
 from mindmap.variants import build_config
 
 
 @entry_point
 def main(argv=None) -> int:
-    """CLI: python -m mindmap.train --task T --variant V --seed S [--preset P] [--set k=v] [--cache DIR]."""
-
     parser = argparse.ArgumentParser(prog="python -m mindmap.train", description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="cube_stacking")
     parser.add_argument("--variant", default="mindmap")
@@ -24,10 +26,13 @@ def main(argv=None) -> int:
     parser.add_argument("--cache", type=Path, default=Path("runs"),
                         help="stage cache root: demos and dataset are made or reused below it (default runs/)")
     add_config_arguments(parser)
+    add_warm_start_argument(parser, "the run")
     args = parser.parse_args(argv)
     load_imports(args)
     cfg = build_config(args.task, args.variant, args.seed, args.preset, args.overrides)
-    print(f"checkpoint: {train_stage(cfg, args.cache)}")
+    for stage in training_stages(cfg, stage_schedule(args.warm_start, cfg.preset, cfg.task.name), args.cache):
+        checkpoint = train_stage(stage, args.cache)
+    print(f"checkpoint: {checkpoint}")
     return 0
 
 

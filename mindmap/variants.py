@@ -61,7 +61,7 @@ def privileged_camera(cfg):  # 3D Diffuser Actor plus an external camera that al
 # ---------------------------------------------------------------- presets
 
 @preset("paper")
-def paper(cfg):  # the published hyperparameters (REFERENCE.md); for GPU users
+def paper(cfg):  # the published hyperparameters (docs/reproducing.md)
     return cfg
 
 
@@ -72,9 +72,9 @@ def cpu(cfg):  # real results on a 2-core machine within hours
     cfg = _set(cfg, "task", num_demos=100, image_size=128, record_every=2)
     cfg = _set(cfg, "features", input_size=126, dim=64)
     # 128 map tokens: 0.11 CPU-s per step (0.34 s at 512); on mug_in_drawer with 100 demos 23/50 as at 512, the
-    # 9000-iteration stage in 28 min instead of 62 (results/paper-stride2, results/demos100; 20 demos: results/cpu_tokens)
+    # 9000-iteration stage in 28 min instead of 62 (results/paper-stride2, results/demos100)
     # every 2nd frame, plus every frame a keypose was reached on: 65 % of stick_in_bin's decision frames (55 % of
-    # mug's) fell between the kept ones, and the policy failed its head scan there (results/ANALYSIS.md, session 6)
+    # mug's) fell between the kept ones, and the policy failed its head scan there (docs/findings.md, section 11)
     cfg = _set(cfg, "reconstruction", num_vertices=128, sample_stride=2, keep_decision_frames=True)
     # one thread, because two threads on a shared 2-core box ran 5x slower
     cfg = _set(cfg, "model", embedding_dim=60, num_heads=4, num_history_layers=1,
@@ -90,11 +90,11 @@ def cpu(cfg):  # real results on a 2-core machine within hours
 # Sweeps with these presets train in stages by default (mindmap.sweep --warm-start): the preset's iterations, then
 # each of these many more, warm-started from the stage before (its weights; a fresh AdamW and LR decay). The cpu
 # tables were made so: 3000 iterations stopped while the loss still fell steeply, and the second stage restarts the
-# learning-rate decay (results/ANALYSIS.md).
+# learning-rate decay (docs/findings.md, section 11).
 WARM_START_ITERATIONS = {"cpu": (9000,)}
 # Per task, where a task needs more. cube_stacking, two pick-and-places in one episode (the expert uses 426 of
 # its 500 steps), 48,000 in all: at 12,000 and 24,000 no variant stacked a cube (0 of 150, 0 of 50), at 48,000
-# mindmap 7/50 and diffuser_actor 0/50 (results/cube_48k, ANALYSIS.md session 20); every variant trains alike.
+# mindmap 7/50 and diffuser_actor 0/50 (results/cube_48k; docs/findings.md, section 4); every variant trains alike.
 TASK_WARM_START_ITERATIONS = {("cpu", "cube_stacking"): (9000, 12000, 24000)}
 
 

@@ -1,6 +1,6 @@
 """Arm tasks end to end: demo sets generated at smoke size reload with the schema; depth is metric,
 camera matrices project known objects onto their segmented pixels; the executor reaches a pose;
-a cold numba cache still gives correct depth (PLATFORM.md)."""
+a cold numba cache still gives correct depth (docs/platform.md)."""
 import json
 import os
 import subprocess
@@ -186,7 +186,7 @@ print("RESULT" + json.dumps(out))
 
 
 def test_cold_numba_cache_depth_is_correct(tmp_path):
-    """A fresh numba cache (as on a new CI machine) must not corrupt depth/RGB (PLATFORM.md)."""
+    """A fresh numba cache (as on a new CI machine) must not corrupt depth/RGB (docs/platform.md)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba_cache"), MUJOCO_GL="egl")
     env.pop("NUMBA_DISABLE_JIT", None)
     proc = subprocess.run([sys.executable, "-c", COLD_SCRIPT], env=env, capture_output=True, text=True, timeout=600)

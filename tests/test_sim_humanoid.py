@@ -80,11 +80,11 @@ def test_executor_reaches_bimanual_pose_and_yaw(env):
     assert abs(r.head_yaw + 0.4) < np.radians(1.0)
 
 
-def test_draw_bin_place_is_the_bin_an_episode_gets(env):
-    from mindmap.tasks.humanoid.stick_in_bin import draw_bin_place
+def test_sample_bin_place_is_the_bin_an_episode_gets(env):
+    from mindmap.tasks.humanoid.stick_in_bin import sample_bin_place
     for seed in (3, 1000001):  # tools replay eval seeds' bins without building the scene
         env.reset(seed)
-        centre, side = draw_bin_place(np.random.default_rng(seed))
+        centre, side = sample_bin_place(np.random.default_rng(seed))
         np.testing.assert_allclose(env.bin_centre[:2], centre, atol=1e-9)
         assert side == env.side and (side == "left") == (centre[1] > 0)
 

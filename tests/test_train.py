@@ -5,7 +5,8 @@ import pytest
 import torch
 from fixtures.synthetic_samples import SyntheticDataset
 
-from mindmap.policy.checkpoint import load_policy
+from mindmap.data.sample import PolicyShape
+from mindmap.policy.checkpoint import build_policy, load_policy
 from mindmap.stages.train import batch_indices, make_optimizer, train
 from mindmap.train import main
 from mindmap.variants import build_config
@@ -28,7 +29,7 @@ def datasets():
 
 def run(cfg, out, callback=None):
     train_set, val_set = datasets()
-    return train(cfg, train_set, val_set, out, C, 1, False, WS, callback=callback, progress=False)
+    return train(cfg, train_set, val_set, out, PolicyShape(C, 1, False, WS), callback=callback, progress=False)
 
 
 def weights(path):
@@ -86,9 +87,8 @@ def test_resume_after_kill_is_identical(tmp_path):
 
 
 def test_optimizer_groups_and_lr_decay():
-    from mindmap.policy.checkpoint import build_policy
     cfg = tiny_cfg(iterations=100)
-    policy = build_policy(cfg, C, 1, False, WS)
+    policy = build_policy(cfg, PolicyShape(C, 1, False, WS))
     optimizer, scheduler = make_optimizer(policy, cfg)
     decay, no_decay = optimizer.param_groups
     assert decay["weight_decay"] == cfg.train.weight_decay and no_decay["weight_decay"] == 0.0

@@ -20,6 +20,7 @@ from mindmap.policy.model import describe_parameters
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' synthetic fixtures
 from fixtures.synthetic_samples import SyntheticDataset
 
+from mindmap.data.sample import PolicyShape
 from mindmap.policy.checkpoint import build_policy
 from mindmap.stages.train import make_optimizer
 from mindmap.variants import build_config
@@ -47,7 +48,7 @@ def bench(preset: str, robot: str, iters: int, sample_repeats: int) -> dict:
     from mindmap.registry import TASKS as REGISTRY
     workspace = REGISTRY.get(task).workspace
     torch.manual_seed(0)
-    policy = build_policy(cfg, C, num_eef, has_head, workspace)
+    policy = build_policy(cfg, PolicyShape(C, num_eef, has_head, workspace))
     data = SyntheticDataset(cfg.train.batch_size, C, num_eef=num_eef, has_head=has_head, num_rgbd=num_rgbd,
                             num_mesh=num_mesh, workspace=workspace)
     batch = default_collate([data[i] for i in range(len(data))])

@@ -14,7 +14,8 @@ from pathlib import Path
 
 from mindmap.cli import entry_point
 from mindmap.config import ConfigError
-from mindmap.report.rollout_strip import DecisionLog, draw, project  # noqa: F401  (project: tests use it from here)
+from mindmap.report.decisions import DecisionLog
+from mindmap.report.rollout_strip import draw, project  # noqa: F401  (project: tests use it from here)
 from mindmap.stages.evaluate import checkpoint_config, make_actor, run_episode
 
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Creates .venv with the pinned stack (PLATFORM.md) unless it already satisfies the pins; idempotent.
+# Creates .venv with the pinned stack (docs/platform.md) unless it already satisfies the pins; idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${MINDMAP_VENV:-.venv}

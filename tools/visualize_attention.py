@@ -22,61 +22,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
 
 from mindmap.policy.model import token_streams  # noqa: E402
+from mindmap.report.decisions import load_actor  # noqa: E402
 from mindmap.report.plots import save_figure  # noqa: E402
-from mindmap.stages.evaluate import PolicyActor, checkpoint_config, make_actor, run_episode  # noqa: E402
-
-
-class AttentionProbe:
-    """Forward hook on one MultiHeadAttention: keeps the last call's weights (B, H, Nq, Nk)."""
-
-    def __init__(self, attn):
-        self.attn, self.weights = attn, None
-        attn.register_forward_hook(self._hook)
-
-    def _hook(self, module, args, output):
-        query, context, query_pos, context_pos, key_mask = (list(args) + [None])[:5]
-        q = module.rotary.rotate(module._heads(module.q(query)), module.rotary(query_pos))
-        k = module.rotary.rotate(module._heads(module.k(context)), module.rotary(context_pos))
-        logits = q @ k.transpose(-1, -2) / module.head_dim ** 0.5
-        if key_mask is not None:
-            logits = logits.masked_fill(~key_mask[:, None, None, :], float("-inf"))
-        self.weights = torch.softmax(logits, dim=-1)
-
-
-class DecisionRecorder(PolicyActor):
-    """PolicyActor that keeps, per decision: ego RGB, gripper state, keypose, and the tokens it saw."""
-
-    def __init__(self, *args, probe: AttentionProbe | None = None, **kw):
-        super().__init__(*args, **kw)
-        self.probe, self.decisions = probe, []
-
-    def choose_next(self):
-        held = bool(self.env.robot_state().closedness.max() > 0.5)
-        keypose = super().choose_next()
-        frame, _ = self.latest
-        record = dict(rgb=frame.rgb.copy(), frame=frame, state=self.env.robot_state(), keypose=keypose,
-                      held=held, step=self.env.steps,
-                      cue=np.array([self.env.body_pos(n) for n in self.env.cue_body_names()]))
-        if self.probe is not None:
-            record["weights"] = self.probe.weights[0].mean(0).mean(0).numpy()  # heads, then effectors
-            record["batch"] = self.last_batch
-        self.decisions.append(record)
-        return keypose
-
-    def _batch(self):
-        self.last_batch = super()._batch()
-        return self.last_batch
-
-
-def load_actor(checkpoint: Path, overrides=(), probe: bool = True):
-    cfg = checkpoint_config(checkpoint, list(overrides))
-    env, actor = make_actor(cfg, "policy", checkpoint, policy_actor=DecisionRecorder)  # as evaluation builds it
-    if probe:
-        actor.probe = AttentionProbe(actor.policy.model.cross_layers[0].attn)
-    return cfg, env, actor
+from mindmap.stages.evaluate import run_episode  # noqa: E402
 
 
 def context_points(cfg, batch: dict):

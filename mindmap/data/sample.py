@@ -10,5 +10,29 @@ metres; C is the feature dimension of the run (after PCA, if any); E end effecto
 rot6d = the first two columns of the world-frame rotation matrix, concatenated (column 0, then 1).
 History index K-1 is the most recent keypose; padding repeats the oldest.
 """
+from __future__ import annotations
+
+from dataclasses import dataclass
+
 TOKEN_STREAMS = {"rgbd": "rgbd", "mesh": "mesh", "external": "ext"}
 ACTION_KEYS = ("pos", "rot6d", "closedness", "head_yaw")
+
+
+@dataclass(frozen=True)
+class PolicyShape:
+    """What a dataset tells the policy beside its samples; a checkpoint keeps it (as its `meta` dict) to rebuild
+    the network."""
+    feature_dim: int                 # C, channels of every token's feature
+    num_eef: int                     # E, end effectors (arm 1, humanoid 2)
+    has_head: bool                   # head yaw is part of state and action
+    workspace: tuple[float, ...]     # (xmin, ymin, zmin, xmax, ymax, zmax), world metres
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> PolicyShape:
+        """From a dataset's meta.json or a checkpoint's meta (extra keys are ignored)."""
+        return cls(int(meta["feature_dim"]), int(meta["num_eef"]), bool(meta["has_head"]),
+                   tuple(float(v) for v in meta["workspace"]))
+
+    def as_meta(self) -> dict:
+        return dict(feature_dim=self.feature_dim, num_eef=self.num_eef, has_head=self.has_head,
+                    workspace=tuple(self.workspace))

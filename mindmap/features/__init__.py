@@ -9,7 +9,7 @@ input_size inside). Feature pixel (i, j) of an H x W image covers the image pixe
 from __future__ import annotations
 
 from mindmap.features import dinov2, radio, rgb  # noqa: F401  each registers its extractor in EXTRACTORS
-from mindmap.features.base import FeatureExtractor, check_rgb, feature_pixel_centres, make_extractor, to_input_tensor
+from mindmap.features.base import FeatureExtractor, feature_pixel_centres, make_extractor, to_input_tensor
 from mindmap.features.pca import PCA
 
-__all__ = ["FeatureExtractor", "PCA", "check_rgb", "feature_pixel_centres", "make_extractor", "to_input_tensor"]
+__all__ = ["FeatureExtractor", "PCA", "feature_pixel_centres", "make_extractor", "to_input_tensor"]

@@ -9,21 +9,11 @@ import torch
 import torch.nn.functional as F
 
 from mindmap.config import FeaturesConfig
+from mindmap.images import check_rgb
 from mindmap.registry import EXTRACTORS
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-
-
-def check_rgb(rgb) -> np.ndarray:
-    """Validate the `rgb` argument: a uint8 ndarray (B, H, W, 3); ValueError names it otherwise."""
-    if not isinstance(rgb, np.ndarray):
-        raise ValueError(f"rgb: expected a numpy uint8 array (B, H, W, 3), got {type(rgb).__name__}")
-    if rgb.dtype != np.uint8:
-        raise ValueError(f"rgb: expected dtype uint8 (B, H, W, 3), got {rgb.dtype}")
-    if rgb.ndim != 4 or rgb.shape[-1] != 3 or rgb.shape[1] < 1 or rgb.shape[2] < 1:
-        raise ValueError(f"rgb: expected shape (B, H, W, 3), got {rgb.shape}")
-    return rgb
 
 
 def to_input_tensor(rgb: np.ndarray, size: int, normalize: bool) -> torch.Tensor:
@@ -84,7 +74,7 @@ class FeatureExtractor:
 
     def extract(self, rgb: np.ndarray) -> np.ndarray:
         """uint8 (B, H, W, 3) -> float32 (B, h, w, C), processed in chunks of `batch_size`."""
-        check_rgb(rgb)
+        check_rgb(rgb, batched=True)
         h, w = self.grid
         out = np.empty((rgb.shape[0], h, w, self.dim), dtype=np.float32)
         with torch.inference_mode():

@@ -1,7 +1,7 @@
 """The policy's own checkpoint I/O: save atomically, load on any device, refuse a damaged file by name.
 
-A checkpoint is a torch zip holding {model, config, meta, iteration, ...}; meta = {feature_dim, num_eef, has_head,
-workspace} is what rebuilding the network needs. Evaluation loads through here and never imports training.
+A checkpoint is a torch zip holding {model, config, meta, iteration, ...}; meta is the PolicyShape
+(mindmap.data.sample) that rebuilding the network needs. Evaluation loads through here and never imports training.
 """
 from __future__ import annotations
 
@@ -13,12 +13,13 @@ import torch
 
 from mindmap.config import ExperimentConfig
 from mindmap.config_io import from_dict, load_config
+from mindmap.data.sample import PolicyShape
 from mindmap.errors import CorruptFileError
 from mindmap.policy.model import Policy
 
 
-def build_policy(cfg: ExperimentConfig, feature_dim: int, num_eef: int, has_head: bool, workspace) -> Policy:
-    return Policy(cfg.model, cfg.diffusion, feature_dim, num_eef, has_head, workspace)
+def build_policy(cfg: ExperimentConfig, shape: PolicyShape) -> Policy:
+    return Policy(cfg.model, cfg.diffusion, shape.feature_dim, shape.num_eef, shape.has_head, shape.workspace)
 
 
 def save_checkpoint(state: dict, path: Path) -> None:
@@ -57,7 +58,6 @@ def load_policy(checkpoint_dir, which: str = "best") -> tuple[Policy, Experiment
     directory = Path(checkpoint_dir)
     state = load_checkpoint(directory / f"{which}.pt")
     cfg = from_dict(state["config"]) if "config" in state else load_config(directory)
-    meta = state["meta"]
-    policy = build_policy(cfg, meta["feature_dim"], meta["num_eef"], meta["has_head"], meta["workspace"])
+    policy = build_policy(cfg, PolicyShape.from_meta(state["meta"]))
     policy.load_state_dict(state["model"])
     return policy.eval(), cfg

@@ -107,7 +107,7 @@ class FeatureTSDF:
         """
         depth = validation.check_depth(depth)
         shape = depth.shape
-        rgb = validation.check_rgb(rgb, shape)
+        rgb = validation.check_rgb_like_depth(rgb, shape)
         features = validation.check_features(features, shape, self.feature_dim)
         k = validation.check_intrinsics(intrinsics)
         pose = validation.check_pose(cam_to_world)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mindmap.images import check_rgb
+
 _RIGID_TOL = 1e-4  # rotation orthonormality / determinant tolerance (float32 poses pass)
 
 
@@ -26,16 +28,12 @@ def check_depth(depth) -> np.ndarray:
     return np.ascontiguousarray(depth, dtype=np.float32)
 
 
-def check_rgb(rgb, shape: tuple[int, int]) -> np.ndarray:
+def check_rgb_like_depth(rgb, shape: tuple[int, int]) -> np.ndarray:
     """(H,W,3) uint8 with (H,W) the depth image's `shape`; a size mismatch names both images."""
-    rgb = _array("rgb", rgb)
-    if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise ValueError(f"rgb: expected shape (H, W, 3), got {rgb.shape}")
+    rgb = check_rgb(rgb, batched=False)
     if rgb.shape[:2] != shape:
         raise ValueError(f"depth and rgb differ in size: depth {shape}, rgb {rgb.shape}; expected depth (H, W) "
                          "and rgb (H, W, 3) of the same image")
-    if rgb.dtype != np.uint8:
-        raise ValueError(f"rgb: expected dtype uint8, got {rgb.dtype}")
     return np.ascontiguousarray(rgb)
 
 

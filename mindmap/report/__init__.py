@@ -17,8 +17,17 @@ from mindmap.report.store import (
     run_row,
     validate_row,
 )
-from mindmap.report.tables import (MISSING, Cell, Table, aggregate, format_cell, percent, table_markdown, task_title,
-                                   write_table_md)
+from mindmap.report.tables import (
+    MISSING,
+    Cell,
+    Table,
+    aggregate,
+    format_cell,
+    percent,
+    table_markdown,
+    task_title,
+    write_table_md,
+)
 
 __all__ = ["COLUMNS", "MISSING", "STATUSES", "Cell", "Table", "aggregate", "append_run", "finished_keys", "format_cell",
            "git_commit", "percent", "plot_success", "read_runs", "remove_runs", "run_key", "run_row", "sample_std",

@@ -7,22 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-from mindmap.stages.evaluate import PolicyActor
-
-
-class DecisionLog(PolicyActor):
-    """A PolicyActor that keeps, per decision of the current episode: ego RGB, its frame, the keypose and step."""
-
-    def reset(self, seed):
-        self.decisions = []
-        super().reset(seed)
-
-    def choose_next(self):
-        keypose = super().choose_next()
-        frame, _ = self.latest
-        self.decisions.append(dict(rgb=frame.rgb.copy(), frame=frame, keypose=keypose, step=self.env.steps))
-        return keypose
-
 
 def project(frame, point) -> tuple[float, float] | None:
     """World point (3,) -> image (u, v) pixels of `frame` (OpenCV camera), None if behind the camera."""

@@ -26,7 +26,6 @@ def task_title(task: str) -> str:
     return TASK_TITLES.get(task, task.replace("_", " ").title())
 
 
-
 @dataclass
 class Cell:
     """Statistics of one (variant, task): over seeds (mean, sample std) and pooled over episodes (Wilson)."""

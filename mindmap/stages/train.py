@@ -23,6 +23,7 @@ from mindmap.atomic import atomic_write_csv
 from mindmap.cache import stage_hash
 from mindmap.config import ConfigError, ExperimentConfig
 from mindmap.config_io import from_dict, save_config, to_dict
+from mindmap.data.sample import PolicyShape
 from mindmap.policy.checkpoint import build_policy, load_checkpoint, save_checkpoint
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
 from mindmap.reproducible import reproducible_numerics
@@ -95,8 +96,8 @@ def _truncate_log(path: Path, iteration: int) -> None:
     atomic_write_csv(path, LOG_FIELDS, rows)  # a kill mid-rewrite must not lose the rows before the checkpoint
 
 
-def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, num_eef: int,
-          has_head: bool, workspace, callback=None, progress: bool = True) -> dict:
+def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape, callback=None,
+          progress: bool = True) -> dict:
     """Train (or resume from out_dir/last.pt) the policy of `cfg`; returns summary figures.
 
     Datasets yield single samples in the mindmap/data/sample.py schema. workspace is the task box
@@ -110,16 +111,17 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
     out.mkdir(parents=True, exist_ok=True)
     reproducible_numerics(cfg.train.num_threads)
     torch.manual_seed(cfg.seed)
-    policy = build_policy(cfg, feature_dim, num_eef, has_head, workspace)
+    policy = build_policy(cfg, shape)
     optimizer, scheduler = make_optimizer(policy, cfg)
     noise_gen = torch.Generator().manual_seed(cfg.seed + 1)
-    meta = dict(feature_dim=feature_dim, num_eef=num_eef, has_head=has_head, workspace=tuple(workspace))
+    meta = shape.as_meta()
     iteration, best_val, best_iteration, elapsed_before = 0, float("inf"), -1, 0.0
     log_path = out / "log.csv"
     if (out / "last.pt").exists():
         state = load_checkpoint(out / "last.pt")
         # only what training depends on must match (eval-only fields, e.g. the sampler, may differ)
-        if stage_hash(from_dict(state["config"]), "train") != stage_hash(cfg, "train") or state["meta"] != meta:
+        if stage_hash(from_dict(state["config"]), "train") != stage_hash(cfg, "train") or \
+                PolicyShape.from_meta(state["meta"]) != shape:
             raise ConfigError(f"{out / 'last.pt'} was written by a different config; use another --out")
         policy.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
@@ -130,7 +132,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
         _truncate_log(log_path, iteration)
         console.info(f"resuming from {out / 'last.pt'} at iteration {iteration}")
     elif cfg.train.init_from:
-        init_weights(policy, Path(cfg.train.init_from), meta)
+        init_weights(policy, Path(cfg.train.init_from), shape)
     save_config(cfg, out)
     console.info(describe_parameters(policy))
 
@@ -188,14 +190,14 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, feature_dim: int, 
                 num_parameters=parameter_count(policy))
 
 
-def init_weights(policy: Policy, source: Path, meta: dict) -> None:
+def init_weights(policy: Policy, source: Path, shape: PolicyShape) -> None:
     """Load the model weights of `source` (a checkpoint dir's best.pt, or a .pt file) into `policy`."""
     path = source / "best.pt" if source.is_dir() else source
     if not path.is_file():
         raise ConfigError(f"train.init_from={str(source)!r}: no checkpoint there (expected a dir with best.pt or a .pt)")
     state = load_checkpoint(path)
-    if state["meta"] != meta:
-        raise ConfigError(f"train.init_from={str(source)!r}: trained for {state['meta']}, this run needs {meta}")
+    if PolicyShape.from_meta(state["meta"]) != shape:
+        raise ConfigError(f"train.init_from={str(source)!r}: trained for {state['meta']}, this run needs {shape.as_meta()}")
     try:
         policy.load_state_dict(state["model"])
     except RuntimeError as error:

@@ -19,7 +19,7 @@ def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Pa
         if made_with and made_with != stage_hash(cfg, "eval"):
             raise ConfigError(f"{csv_path} already has {cfg.task.name} {cfg.variant} seed={cfg.seed} from another "
                               f"config (hash {made_with}, this one {stage_hash(cfg, 'eval')}): pass --out for a new "
-                              "results directory, or move that row aside (tools/move_runs.py) to rerun it here")
+                              "results directory, or move that row aside to rerun it here")
 
 
 def published_runs(sources: list[Path], out: Path) -> dict[str, tuple[dict, Path]]:

@@ -16,7 +16,7 @@ from mindmap.variants import build_config, warm_start_schedule
 def warm_started(cfg: ExperimentConfig, iterations: int, cache: Path) -> ExperimentConfig:
     """The next stage of the published cpu protocol: `iterations` more, starting from `cfg`'s checkpoint
     (train.init_from: its weights only; fresh AdamW and LR schedule). The same config, so the same hash, as
-    `--set train.iterations=N --set train.init_from=<cache>/train/<dir>`, which the rows before session 8 ran with."""
+    `--set train.iterations=N --set train.init_from=<cache>/train/<dir>`, which the earliest published rows ran with."""
     return replace(cfg, train=replace(cfg.train, iterations=iterations, init_from=str(stage_dir(cfg, cache, "train"))))
 
 
@@ -63,3 +63,14 @@ def warm_start_iterations(cfg: ExperimentConfig, known: Mapping[str, ExperimentC
             return total, False
         total += cfg.train.iterations
     return total, True
+
+
+def stage_schedule(warm_start: list[int] | None, preset: str, task: str) -> tuple[int, ...]:
+    """The iterations of each warm-started stage after the first: --warm-start's (0 alone: none), or by default
+    the preset's and task's (variants.warm_start_schedule)."""
+    if warm_start is None:
+        return warm_start_schedule(preset, task)
+    if warm_start != [0] and min(warm_start) <= 0:
+        raise ConfigError(f"--warm-start {' '.join(map(str, warm_start))}: expected iterations per stage "
+                          "(positive numbers), or 0 alone for one stage")
+    return tuple(n for n in warm_start if n)

@@ -1,6 +1,6 @@
 """Keypose discovery from dense trajectories (teleoperation data without expert keyposes).
 
-Rules (REFERENCE.md, "Training"): the first and the last frame; gripper open/close events (the last
+Rules (the paper's training section; docs/reproducing.md): the first and the last frame; gripper open/close events (the last
 frame before the closedness flips, the first frame after it, plus frames +-`around` of them); the
 highest point of each end effector between consecutive gripper events (the top of the lift/carry);
 head-turn extremes (local extrema of head yaw that turn by at least `min_yaw_turn` radians).

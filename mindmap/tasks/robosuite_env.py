@@ -34,7 +34,7 @@ observations are disabled, so env.step is physics only. Experts should label eac
 `expert.phase` (str, set by next_keypose()); the decisive phase for the memory check is "transport"
 (mindmap.tasks.check_memory); mindmap.tasks.executor runs episodes and records frames.
 
-Numba guard (PLATFORM.md): robosuite's numba helpers must not be COMPILED after a GL context exists,
+Numba guard (docs/platform.md): robosuite's numba helpers must not be COMPILED after a GL context exists,
 otherwise depth/RGB come back corrupt on a cold numba cache. The base class builds the simulator without
 a renderer, steps it (compiling or loading the helpers), and only then creates the offscreen context.
 A robot first seen after a GL context already exists in this process is warmed in a subprocess, which

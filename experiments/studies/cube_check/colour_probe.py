@@ -28,7 +28,6 @@ from mindmap.tasks.arm.cube_stacking import ORDER, make_env, make_expert
 from mindmap.tasks.executor import execute_keypose
 from mindmap.tasks.rendering import geoms_of_bodies, render_camera
 
-
 MIN_COVER = 0.15
 
 

@@ -16,12 +16,12 @@ Seeds are the evaluation's first N, with the evaluation's numerics, as releases.
 """
 
 import numpy as np
+from replay import open_replay
 
+from mindmap.geometry import yaw_from_quat_wxyz
 from mindmap.stages.evaluate import run_episode
 from mindmap.tasks.arm.cube_stacking import ORDER as COLOURS
 from mindmap.tasks.arm.panda import TABLE_TOP
-from mindmap.geometry import yaw_from_quat_wxyz
-from replay import open_replay
 
 cfg, env, actor, seeds = open_replay()
 print("| seed | step | cube | outcome | highest while held (cm) | offset along face a (cm) | along face b (cm) "

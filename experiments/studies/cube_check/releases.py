@@ -10,10 +10,10 @@ Seeds are the evaluation's first N (eval.seed_offset + i), with the evaluation's
 """
 
 import numpy as np
+from replay import open_replay
 
 from mindmap.stages.evaluate import run_episode
 from mindmap.tasks.arm.cube_stacking import ORDER as COLOURS
-from replay import open_replay
 
 cfg, env, actor, seeds = open_replay()
 print("| seed | reason | step | cube | at | cm to: red now | green now | blue now | red spawn | green spawn "

@@ -1,20 +1,9 @@
 """Shared start of the cube_check replay probes: `SCRIPT runs/train/<dir> N` -> the policy as evaluation builds
 it, and the evaluation's first N seeds (eval.seed_offset + i), each replay being the logged episode."""
-import importlib.util
 import sys
 from pathlib import Path
 
-
-def load_script(path: Path):
-    """The script at `path` as a module (the tools and studies are scripts, not a package)."""
-    spec = importlib.util.spec_from_file_location(path.stem, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[path.stem] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-load_actor = load_script(Path(__file__).resolve().parents[3] / "tools" / "visualize_attention.py").load_actor
+from mindmap.report.decisions import load_actor
 
 
 def open_replay():

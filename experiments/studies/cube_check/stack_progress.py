@@ -10,9 +10,9 @@ the logged episode (the table says the replayed reason).
 """
 
 import numpy as np
+from replay import open_replay
 
 from mindmap.stages.evaluate import run_episode
-from replay import open_replay
 
 cfg, env, actor, seeds = open_replay()
 print("| seed | reason | decisions | green ever on red | blue ever on green | green to red (cm) | blue to green (cm) |\n"

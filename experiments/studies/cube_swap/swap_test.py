@@ -26,7 +26,6 @@ from mindmap.stages.evaluate import checkpoint_config, make_actor, run_episode
 from mindmap.tasks.arm.cube_stacking import ORDER
 
 
-
 def load_script(path: Path):
     """The script at `path` as a module (the tools and studies are scripts, not a package)."""
     spec = importlib.util.spec_from_file_location(path.stem, path)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from mindmap.stages.evaluate import read_episodes_csv
-from mindmap.tasks.humanoid.stick_in_bin import draw_bin_place
+from mindmap.tasks.humanoid.stick_in_bin import sample_bin_place
 
 BUCKETS = ((60, 70), (70, 80), (80, 90), (90, 100))  # |azimuth| of the bin centre, degrees
 
@@ -24,7 +24,7 @@ def main(paths: list[str]) -> int:
     for path in paths:
         hits, counts = np.zeros(len(BUCKETS), int), np.zeros(len(BUCKETS), int)
         for episode in read_episodes_csv(Path(path)):
-            centre, _ = draw_bin_place(np.random.default_rng(episode.seed))
+            centre, _ = sample_bin_place(np.random.default_rng(episode.seed))
             azimuth = abs(np.degrees(np.arctan2(centre[1], centre[0])))
             k = min(int((azimuth - BUCKETS[0][0]) // 10), len(BUCKETS) - 1)
             counts[k] += 1

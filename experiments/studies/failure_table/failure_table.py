@@ -19,10 +19,10 @@ from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
 from mindmap.cache import later_fields_set, stage_dir, stage_hash
-from mindmap.tasks import task_versions
 from mindmap.config_io import load_config
 from mindmap.stages.evaluate import failure_counts, read_episodes_csv
 from mindmap.sweeps.warm_start import warm_start_iterations
+from mindmap.tasks import task_versions
 
 
 def task_version(cfg, directory: str) -> str:

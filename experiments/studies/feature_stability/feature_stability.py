@@ -27,7 +27,6 @@ from mindmap.reproducible import reproducible_numerics
 from mindmap.tasks import get_task
 from mindmap.variants import build_config
 
-
 REFERENCE = "reference: two different voxels"
 
 

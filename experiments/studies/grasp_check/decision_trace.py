@@ -9,8 +9,9 @@ import sys
 from pathlib import Path
 
 from grasp_check import expert_grasp  # this directory is on the path when run as a script
-from mindmap.stages.evaluate import checkpoint_config, make_actor, run_episode
 from palm_summary import palm_components
+
+from mindmap.stages.evaluate import checkpoint_config, make_actor, run_episode
 
 ckpt, seed, n = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 cfg = checkpoint_config(ckpt, [])

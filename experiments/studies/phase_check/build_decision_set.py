@@ -10,8 +10,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from mindmap.config_io import load_config
-from mindmap.stages.dataset import build_dataset, split_episodes
 from mindmap.data.demo_file import list_episodes, read_episode
+from mindmap.stages.dataset import build_dataset, split_episodes
 
 
 def main() -> None:

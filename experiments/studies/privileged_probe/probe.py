@@ -14,8 +14,8 @@ import torch
 from mindmap.data.dataset import KeyposeDataset
 from mindmap.data.demo_file import read_episode
 from mindmap.data.tokens import robot_cells
-from mindmap.reproducible import reproducible_numerics
 from mindmap.policy.checkpoint import load_policy
+from mindmap.reproducible import reproducible_numerics
 
 
 def main(checkpoint: Path, dataset: Path, demos: Path, samples: int = 96) -> None:

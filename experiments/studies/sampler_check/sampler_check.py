@@ -28,9 +28,8 @@ import torch
 
 from mindmap.atomic import atomic_write_text
 from mindmap.data.dataset import KeyposeDataset
-from mindmap.policy.geometry import rot6d_to_matrix
 from mindmap.policy.checkpoint import load_policy
-
+from mindmap.policy.geometry import rot6d_to_matrix
 
 PHASES = ("reach", "grasp", "carry", "release", "look")
 MIN_MOVE = 0.02  # metres: shorter demonstrated moves give no meaningful step fraction

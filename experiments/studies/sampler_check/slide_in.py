@@ -7,13 +7,12 @@ the DDPM-25 keypose, and whether it closes the hand. 2026-12-18: is the closed-l
 import sys
 
 import numpy as np
+import sampler_check as sc  # noqa: E402  (this directory is on the path when run as a script)
 import torch
 
 from mindmap.data.dataset import KeyposeDataset
-from mindmap.tasks.humanoid.gr1 import ARMS, GRASP_YAW, palm_normal
 from mindmap.policy.checkpoint import load_policy
-
-import sampler_check as sc  # noqa: E402  (this directory is on the path when run as a script)
+from mindmap.tasks.humanoid.gr1 import ARMS, GRASP_YAW, palm_normal
 
 torch.set_num_threads(1)
 policy, cfg = load_policy(sys.argv[1])

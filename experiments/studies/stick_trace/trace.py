@@ -5,25 +5,13 @@ metres, closedness, head yaw in degrees) and where the stick and bin are, to see
 
 CLIP_DEG: clip the chosen head yaw to +-CLIP_DEG degrees (the demos' range is +-80) before executing it.
 """
-import importlib.util
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from mindmap.report.decisions import load_actor
 from mindmap.stages.evaluate import run_episode
-
-
-def load_script(path: Path):
-    """The script at `path` as a module (the tools and studies are scripts, not a package)."""
-    spec = importlib.util.spec_from_file_location(path.stem, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[path.stem] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-load_actor = load_script(Path(__file__).resolve().parents[3] / "tools" / "visualize_attention.py").load_actor
 
 checkpoint, seed = Path(sys.argv[1]), int(sys.argv[2])
 clip = np.radians(float(sys.argv[3])) if len(sys.argv) > 3 else None

@@ -32,7 +32,7 @@ BIN_R = (0.52, 0.58)                   # radius range of the bin centre, metres
 SCAN_YAW = np.radians(80.0)
 
 
-def draw_bin_place(rng: np.random.Generator) -> tuple[np.ndarray, str]:
+def sample_bin_place(rng: np.random.Generator) -> tuple[np.ndarray, str]:
     """The bin centre (x, y world metres) and side ("left": +y) an episode draws; the first draws of its rng."""
     side = rng.choice([-1.0, 1.0])
     az = side * np.radians(rng.uniform(*BIN_AZ_DEG))
@@ -60,7 +60,7 @@ class StickInBinEnv(Gr1TaskEnv):
 
     def place_objects(self, rng: np.random.Generator) -> None:
         self._set_static(self.table, [TABLE_CENTRE[0], TABLE_CENTRE[1], TABLE_TOP / 2])
-        c, self.side = draw_bin_place(rng)
+        c, self.side = sample_bin_place(rng)
         self.bin_centre = np.array([c[0], c[1], BIN_TOP - BIN_H / 2])
         self._set_static(self.pedestal, [c[0], c[1], (BIN_TOP - BIN_H) / 2])
         self._set_static(self.bin, self.bin_centre)

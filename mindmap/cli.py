@@ -11,6 +11,7 @@ from typing import Callable
 from mindmap import console
 from mindmap.errors import UsageError
 from mindmap.registry import RegistryError, import_user_module
+from mindmap.variants import TASK_WARM_START_ITERATIONS, WARM_START_ITERATIONS
 
 USAGE_ERRORS = (UsageError, RegistryError)
 
@@ -34,7 +35,6 @@ def add_config_arguments(parser: argparse.ArgumentParser, default_preset: str = 
 
 
 def add_warm_start_argument(parser: argparse.ArgumentParser, what: str) -> None:
-    from mindmap.variants import TASK_WARM_START_ITERATIONS, WARM_START_ITERATIONS
     defaults = [f"--preset {p}: {' '.join(map(str, its))}" for p, its in WARM_START_ITERATIONS.items()]
     defaults += [f"{p} {t}: {' '.join(map(str, its))}" for (p, t), its in TASK_WARM_START_ITERATIONS.items()]
     parser.add_argument("--warm-start", type=int, nargs="+", metavar="ITERATIONS",

@@ -13,7 +13,11 @@ import json
 import sys
 from pathlib import Path
 
+from mindmap import pipeline
 from mindmap.cli import add_config_arguments, entry_point, load_imports
+from mindmap.data.dataset import load_meta
+from mindmap.stages.dataset import build_dataset
+from mindmap.variants import build_config
 
 
 @entry_point
@@ -28,11 +32,7 @@ def main(argv=None) -> int:
     add_config_arguments(parser)
     args = parser.parse_args(argv)
     load_imports(args)
-    from mindmap.variants import build_config
     cfg = build_config(task=args.task, variant=args.variant, preset=args.preset, overrides=args.overrides)
-    from mindmap import pipeline
-    from mindmap.data.dataset import load_meta
-    from mindmap.stages.dataset import build_dataset
     demos = args.demos or pipeline.demos_stage(cfg, args.cache)
     out = build_dataset(cfg, demos, args.out or pipeline.stage_dir(cfg, args.cache, "dataset"))
     meta = load_meta(out)

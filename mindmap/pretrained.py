@@ -20,6 +20,10 @@ from pathlib import Path
 from mindmap import console
 from mindmap.cli import add_verbosity_arguments, apply_verbosity, entry_point
 from mindmap.errors import ConfigError
+from mindmap.report.decisions import DecisionLog
+from mindmap.report.rollout_strip import draw
+from mindmap.stages.evaluate import checkpoint_config, failure_counts, make_actor, run_episode, write_episodes_csv
+from mindmap.sweeps.launchers import LocalLauncher
 
 PRETRAINED_DIR = Path(__file__).resolve().parent.parent / "pretrained"
 POLICIES = ("mug_in_drawer-mindmap-s0", "mug_in_drawer-diffuser_actor-s0")  # with the map first
@@ -32,9 +36,6 @@ REASONS = {"wrong_target": "the mug went into the other drawer (the one holding 
 def evaluate_pretrained(job: tuple[str, int, str, int]) -> dict:
     """Launcher job (checkpoint dir, episodes, out dir, max_steps or 0): its episodes and, for a policy with
     memory, the rollout strip of its first success (or first episode)."""
-    from mindmap.report.decisions import DecisionLog
-    from mindmap.report.rollout_strip import draw
-    from mindmap.stages.evaluate import checkpoint_config, failure_counts, make_actor, run_episode, write_episodes_csv
     checkpoint, episodes, out, max_steps = job
     overrides = [f"eval.episodes={episodes}"] + ([f"eval.max_steps={max_steps}"] if max_steps else [])
     cfg = checkpoint_config(Path(checkpoint), overrides)
@@ -98,7 +99,6 @@ def main(argv: list[str] | None = None) -> int:
     for checkpoint in checkpoints:
         if not (checkpoint / "best.pt").is_file():
             raise ConfigError(f"{checkpoint}: no best.pt there; expected the shipped checkpoints in {args.dir}")
-    from mindmap.sweeps.launchers import LocalLauncher
     start = time.perf_counter()
     jobs = [(str(c), args.episodes, str(args.out), args.max_steps) for c in checkpoints]
     rows = {}

@@ -7,9 +7,10 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import mindmap.tasks  # noqa: F401  registers the tasks
 from mindmap.config import ConfigError, ExperimentConfig
 from mindmap.config_io import apply_overrides
-from mindmap.registry import PRESETS, VARIANTS
+from mindmap.registry import PRESETS, TASKS, VARIANTS
 from mindmap.tasks import task_config
 
 
@@ -119,8 +120,6 @@ def smoke(cfg):  # seconds to a few minutes: tests and a first look
 def build_config(task: str = "cube_stacking", variant: str = "mindmap", seed: int = 0,
                  preset: str = "cpu", overrides: tuple[str, ...] | list[str] = ()) -> ExperimentConfig:
     """The config of one run: defaults -> preset -> variant -> overrides. Unknown names raise."""
-    import mindmap.tasks  # noqa: F401  registers the tasks
-    from mindmap.registry import TASKS
     spec = TASKS.get(task)
     cfg = ExperimentConfig(seed=seed, variant=variant, preset=preset)
     cfg = replace(cfg, task=task_config(task))

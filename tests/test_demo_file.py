@@ -3,18 +3,8 @@ import h5py
 import numpy as np
 import pytest
 
-from mindmap.data.demo_file import (
-    CAMERA_FIELDS,
-    SCHEMA_VERSION,
-    CameraSeries,
-    Episode,
-    episode_differences,
-    episode_filename,
-    list_episodes,
-    read_episode,
-    read_seed,
-    write_episode,
-)
+from mindmap.data.demo_file import (CAMERA_FIELDS, SCHEMA_VERSION, CameraSeries, Episode, episode_differences,
+                                    episode_filename, list_episodes, read_episode, read_seed, write_episode)
 
 
 def _camera(t, h, rng):

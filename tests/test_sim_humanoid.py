@@ -96,7 +96,7 @@ def test_grasp_depth_slides_the_experts_grasp_along_the_palm_normal(env):
 
     from mindmap.config import ConfigError
     from mindmap.tasks import get_task
-    from mindmap.tasks.humanoid.gr1 import GRASP_YAW, palm_normal
+    from mindmap.tasks.humanoid.expert import GRASP_YAW, palm_normal
     from mindmap.variants import build_config
 
     def plan(depth):

@@ -5,29 +5,10 @@ from pathlib import Path
 
 from mindmap.report.plots import plot_success
 from mindmap.report.stats import sample_std, wilson_interval
-from mindmap.report.store import (
-    COLUMNS,
-    STATUSES,
-    append_run,
-    finished_keys,
-    git_commit,
-    read_runs,
-    remove_runs,
-    run_key,
-    run_row,
-    validate_row,
-)
-from mindmap.report.tables import (
-    MISSING,
-    Cell,
-    Table,
-    aggregate,
-    format_cell,
-    percent,
-    table_markdown,
-    task_title,
-    write_table_md,
-)
+from mindmap.report.store import (COLUMNS, STATUSES, append_run, finished_keys, git_commit, read_runs, remove_runs,
+                                  run_key, run_row, validate_row)
+from mindmap.report.tables import (MISSING, Cell, Table, aggregate, format_cell, percent, table_markdown, task_title,
+                                   write_table_md)
 
 __all__ = ["COLUMNS", "MISSING", "STATUSES", "Cell", "Table", "aggregate", "append_run", "finished_keys", "format_cell",
            "git_commit", "percent", "plot_success", "read_runs", "remove_runs", "run_key", "run_row", "sample_std",

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mindmap.report.plots import save_figure
+
 
 def project(frame, point) -> tuple[float, float] | None:
     """World point (3,) -> image (u, v) pixels of `frame` (OpenCV camera), None if behind the camera."""
@@ -23,7 +25,6 @@ def draw(rows: list, path: Path, title: str, max_cols: int = 14) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from mindmap.report.plots import save_figure
     cols = min(max(len(d) for _, d in rows), max_cols)
     fig, axes = plt.subplots(len(rows), cols, figsize=(max(1.6 * cols, 8), 1.9 * len(rows)), squeeze=False)
     for r, (label, decisions) in enumerate(rows):

@@ -12,9 +12,14 @@ from pathlib import Path
 
 from mindmap import console
 from mindmap.atomic import atomic_write_text
+from mindmap.checksums import damaged_files, write_manifest
 from mindmap.config import ExperimentConfig
-from mindmap.data.demo_file import load_skipped
+from mindmap.data.demo_file import (episode_filename, episode_from_record, list_episodes, load_skipped, read_episode,
+                                    write_episode)
 from mindmap.errors import CorruptFileError
+from mindmap.parallel import default_workers, episode_pool, in_order
+from mindmap.tasks import get_task
+from mindmap.tasks.executor import run_expert_episode
 
 MAX_ATTEMPT_FACTOR = 3   # give up after 3 * num + 10 seeds: an expert that fails that often is broken
 
@@ -22,8 +27,6 @@ MAX_ATTEMPT_FACTOR = 3   # give up after 3 * num + 10 seeds: an expert that fail
 def damaged_demos(out_dir: Path) -> list[str]:
     """Demo files of a finished set that fail their MANIFEST.json checksums; a set from before manifests existed
     is read file by file instead, and gets a manifest when every file reads."""
-    from mindmap.checksums import damaged_files, write_manifest
-    from mindmap.data.demo_file import list_episodes, read_episode
     damaged = damaged_files(out_dir)
     if damaged is not None:
         return damaged
@@ -49,9 +52,6 @@ _ENV: dict = {}  # this process's task environment, built on its first episode
 def _demo_job(job: tuple[ExperimentConfig, int, Path]):
     """(seed, episode or None, failure reason or None) for one (config, seed, file) job; None, None when the
     file is already there."""
-    from mindmap.data.demo_file import episode_from_record
-    from mindmap.tasks import get_task
-    from mindmap.tasks.executor import run_expert_episode
     cfg, seed, path = job
     if path.exists():
         return seed, None, None
@@ -84,8 +84,6 @@ def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None =
     seed order and only the first `num` successes are written, so the demo set is the one a single process makes."""
     from tqdm import tqdm
 
-    from mindmap.data.demo_file import episode_filename, write_episode
-    from mindmap.parallel import default_workers, episode_pool, in_order
 
     out_dir = Path(out_dir)
     workers = workers or default_workers()  # a bad setting fails before anything is written

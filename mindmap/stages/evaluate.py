@@ -19,8 +19,14 @@ from mindmap import console
 from mindmap.atomic import atomic_write_csv
 from mindmap.config import ConfigError, ExperimentConfig
 from mindmap.config_io import apply_overrides, load_config
+from mindmap.data.tokens import TokenBuilder, keypose_arrays
+from mindmap.features.pca import PCA
+from mindmap.policy.checkpoint import load_policy
+from mindmap.policy.model import token_streams
+from mindmap.reproducible import reproducible_numerics
 from mindmap.tasks import get_task
 from mindmap.tasks.api import Keypose
+from mindmap.tasks.executor import execute_keypose
 
 
 @dataclass
@@ -71,8 +77,6 @@ class PolicyActor:
     """
 
     def __init__(self, env, cfg: ExperimentConfig, policy, pca=None):
-        from mindmap.data.tokens import TokenBuilder
-        from mindmap.policy.model import token_streams
         self.env, self.cfg, self.policy = env, cfg, policy
         self.tokens = TokenBuilder(cfg, env.spec, pca)
         self.generator = torch.Generator()
@@ -101,7 +105,6 @@ class PolicyActor:
         self.latest, self.latest_step = (frame, feats), step
 
     def _batch(self) -> dict:
-        from mindmap.data.tokens import keypose_arrays
         frame, feats = self.latest
         streams = {}
         if "rgbd" in self.streams:
@@ -142,7 +145,6 @@ class PolicyActor:
 def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
     """One closed-loop episode: decide, execute to the keypose (or the timeout), repeat until success,
     the actor gives up (None), or the step cap."""
-    from mindmap.tasks.executor import execute_keypose
     start = time.perf_counter()
     env.reset(seed)
     actor.reset(seed)
@@ -208,9 +210,6 @@ def make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None, polic
         return env, ExpertActor(env)
     if actor == "idle":
         return env, IdleActor(env)
-    from mindmap.features.pca import PCA
-    from mindmap.policy.checkpoint import load_policy
-    from mindmap.reproducible import reproducible_numerics
     reproducible_numerics(cfg.train.num_threads)  # the sweep's thread count: the CLI and replays rerun its episodes
     policy, _ = load_policy(checkpoint)
     pca_path = Path(checkpoint) / "pca.npz"

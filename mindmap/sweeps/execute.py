@@ -11,6 +11,7 @@ from mindmap.config import ExperimentConfig
 from mindmap.config_io import to_json
 from mindmap.data.demo_manifest import archive_manifest
 from mindmap.errors import ConfigError
+from mindmap.features.dinov2 import onnx_path
 from mindmap.report import append_run, finished_keys, write_outputs
 from mindmap.sweeps.definition import PUBLISHED_DIR, default_out_dir
 from mindmap.sweeps.reuse import check_same_configs, published_runs, reuse_published
@@ -28,7 +29,6 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args,
     except ValueError as err:
         raise ConfigError(str(err)) from None
     if any(c.features.extractor == "dinov2_vits14" for c in configs):
-        from mindmap.features.dinov2 import onnx_path
         onnx_path()  # its weights come in a wheel pip does not install with the project: say so before any work
     sweep_name = sweep["name"]
     variants, tasks = _in_order([c.variant for c in configs]), _in_order([c.task.name for c in configs])

@@ -18,6 +18,8 @@ from pathlib import Path
 
 from mindmap import console
 from mindmap.atomic import atomic_write_csv, atomic_write_text
+from mindmap.tasks import get_task, task_config
+from mindmap.tasks.executor import run_expert_episode
 
 
 def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=("transport",),
@@ -27,8 +29,6 @@ def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=(
 
     from tqdm import tqdm
 
-    from mindmap.tasks import get_task, task_config
-    from mindmap.tasks.executor import run_expert_episode
 
     spec = get_task(task)
     cfg = replace(task_config(task), image_size=image_size)
@@ -77,8 +77,6 @@ def expert_success(task: str, episodes: int = 100, seed_offset: int = 0,
 
     from tqdm import tqdm
 
-    from mindmap.tasks import get_task, task_config
-    from mindmap.tasks.executor import run_expert_episode
 
     spec = get_task(task)
     cfg = task_config(task)

@@ -49,17 +49,13 @@ import sys
 
 import numpy as np
 
+from mindmap.config import TaskConfig
 from mindmap.console import import_robosuite
 from mindmap.geometry import angle_between_deg
+from mindmap.tasks import get_task
 from mindmap.tasks.api import CameraFrame, Keypose, TaskSpec
-from mindmap.tasks.rendering import (
-    GL_STATE,
-    cheap_robot_rendering,
-    ensure_render_context,
-    geoms_of_bodies,
-    render_camera,
-    subtree_bodies,
-)
+from mindmap.tasks.rendering import (GL_STATE, cheap_robot_rendering, ensure_render_context, geoms_of_bodies,
+                                     render_camera, subtree_bodies)
 
 import_robosuite()  # first: headless GL set up, later robosuite imports find it loaded and quiet
 
@@ -319,8 +315,6 @@ def warm_task_main(task_name: str) -> None:
     """
     import importlib
 
-    from mindmap.config import TaskConfig
-    from mindmap.tasks import get_task
     spec = get_task(task_name)
     module = importlib.import_module(spec.make_env.__qualname__.rsplit(".", 1)[0])
     env = module.ENV_CLASS(spec, TaskConfig(name=task_name, image_size=64), render=False)

@@ -1,6 +1,6 @@
 """Summary of humanoid grasp_check tables along the palm normal: for every first close with the expert's hand, the
 keypose error (dx, dy, dz) projected on that hand's palm normal n, the direction the side grasp slides in
-(mindmap/tasks/humanoid/gr1.py: palm_normal at GRASP_YAW). Negative = short of the expert's grasp (the hand stops
+(mindmap/tasks/humanoid/expert.py: palm_normal at GRASP_YAW). Negative = short of the expert's grasp (the hand stops
 before it), positive = deeper. The probe (results/grasp_tolerance/) says which range holds: for the v2 expert 0 to
 +6 cm (-1: 4 of 8 seeds), for task.grasp_depth=0.025 -2 to +2 cm; "in the holding range" counts those.
 
@@ -14,7 +14,8 @@ import sys
 
 import numpy as np
 
-from mindmap.tasks.humanoid.gr1 import ARMS, GRASP_YAW, palm_normal
+from mindmap.tasks.humanoid.expert import GRASP_YAW, palm_normal
+from mindmap.tasks.humanoid.gr1 import ARMS
 
 HOLDS = {"v2": (0.0, 6.0), "depth2.5": (-2.0, 2.0)}  # cm along n that held 8 of 8 seeds in the probe
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from mindmap.stages.evaluate import ExpertActor, run_episode
 from mindmap.tasks import get_task
-from mindmap.tasks.humanoid.gr1 import GRASP_YAW, palm_normal
+from mindmap.tasks.humanoid.expert import GRASP_YAW, palm_normal
 from mindmap.variants import build_config
 
 SEEDS = range(1_000_000, 1_000_008)  # evaluation seeds; direction k * 45 deg for seed 1,000,000 + k

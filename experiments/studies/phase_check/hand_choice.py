@@ -1,6 +1,6 @@
 """stick_in_bin: which hand does a checkpoint pick, offline, at the decision that fixes the bin's side?
 
-The expert's first approach keypose (mindmap/tasks/humanoid/gr1.py `pick`) raises the hand on the bin's side and
+The expert's first approach keypose (mindmap/tasks/humanoid/expert.py `pick`) raises the hand on the bin's side and
 turns the head back to 0 in one keypose, so it is decided on the frame where the scan to -80 deg (right) was
 reached. A bin on the right is in view then; a bin on the left is not, and only the earlier +80 deg frame showed it.
 From then on the raised hand carries the side in the proprioceptive history, so a memory-less policy can get the

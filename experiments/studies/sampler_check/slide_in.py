@@ -12,7 +12,8 @@ import torch
 
 from mindmap.data.dataset import KeyposeDataset
 from mindmap.policy.checkpoint import load_policy
-from mindmap.tasks.humanoid.gr1 import ARMS, GRASP_YAW, palm_normal
+from mindmap.tasks.humanoid.expert import GRASP_YAW, palm_normal
+from mindmap.tasks.humanoid.gr1 import ARMS
 
 torch.set_num_threads(1)
 policy, cfg = load_policy(sys.argv[1])

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from mindmap.geometry import yaw_from_quat_wxyz
+from mindmap.tasks import get_task
 from mindmap.tasks.arm.expert import PickPlaceExpert, PickPlaceStep
 from mindmap.tasks.arm.panda import TABLE_TOP, PandaTaskEnv, enable_torsional_friction
 
@@ -113,7 +114,6 @@ ENV_CLASS = CubeStackingEnv
 
 
 def make_env(task_cfg) -> CubeStackingEnv:
-    from mindmap.tasks import get_task
     return CubeStackingEnv(get_task("cube_stacking"), task_cfg)
 
 

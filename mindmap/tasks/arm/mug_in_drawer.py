@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from mindmap.geometry import yaw_from_quat_wxyz
+from mindmap.tasks import get_task
 from mindmap.tasks.arm.expert import PickPlaceExpert, PickPlaceStep
 from mindmap.tasks.arm.objects import MUG_HALF_HEIGHT, mug, mug_body_offset, open_bin
 from mindmap.tasks.arm.panda import TABLE_TOP, PandaTaskEnv, enable_torsional_friction
@@ -122,7 +123,6 @@ ENV_CLASS = MugInDrawerEnv
 
 
 def make_env(task_cfg) -> MugInDrawerEnv:
-    from mindmap.tasks import get_task
     return MugInDrawerEnv(get_task("mug_in_drawer"), task_cfg)
 
 

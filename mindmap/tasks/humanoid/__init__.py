@@ -1,1 +1,2 @@
-"""GR1 humanoid tasks (drill_in_box, stick_in_bin): shared robot setup and expert helpers in gr1.py."""
+"""GR1 humanoid tasks (drill_in_box, stick_in_bin): the robot (gr1.py), scene objects (objects.py), expert blocks
+(expert.py)."""

@@ -12,8 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from mindmap.geometry import yaw_from_quat_wxyz
-from mindmap.tasks.humanoid.gr1 import GRASP_YAW, Gr1TaskEnv, HumanoidExpert, fixed_box, open_box
+from mindmap.geometry import mat_from_quat_wxyz, yaw_from_quat_wxyz
+from mindmap.tasks import get_task
+from mindmap.tasks.humanoid.expert import GRASP_YAW, HumanoidExpert
+from mindmap.tasks.humanoid.gr1 import Gr1TaskEnv
+from mindmap.tasks.humanoid.objects import fixed_box, open_box
 
 TABLE_TOP = 1.04                       # metres
 TABLE_CENTRE, TABLE_HALF = (0.44, 0.0), (0.14, 0.22)
@@ -95,7 +98,6 @@ class DrillInBoxEnv(Gr1TaskEnv):
 
     def handle_axis_bottom(self) -> np.ndarray:
         """World point on the handle axis at the drill's bottom face (follows the drill's pose)."""
-        from mindmap.geometry import mat_from_quat_wxyz
         rot = mat_from_quat_wxyz(self.body_quat(self.drill.root_body))
         return self.drill_pos() + rot @ np.array([-self._drill_cx, 0.0, -self._drill_hz])
 
@@ -150,7 +152,6 @@ ENV_CLASS = DrillInBoxEnv
 
 
 def make_env(task_cfg) -> DrillInBoxEnv:
-    from mindmap.tasks import get_task
     return DrillInBoxEnv(get_task("drill_in_box"), task_cfg)
 
 

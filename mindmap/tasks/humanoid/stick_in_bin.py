@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mindmap.tasks.humanoid.gr1 import Gr1TaskEnv, HumanoidExpert, fixed_box, open_box
+from mindmap.tasks import get_task
+from mindmap.tasks.humanoid.expert import HumanoidExpert
+from mindmap.tasks.humanoid.gr1 import Gr1TaskEnv
+from mindmap.tasks.humanoid.objects import fixed_box, open_box
 
 TABLE_TOP = 1.04                       # metres
 TABLE_CENTRE = (0.44, 0.0)             # table centre (x, y)
@@ -118,7 +121,6 @@ ENV_CLASS = StickInBinEnv
 
 
 def make_env(task_cfg) -> StickInBinEnv:
-    from mindmap.tasks import get_task
     return StickInBinEnv(get_task("stick_in_bin"), task_cfg)
 
 

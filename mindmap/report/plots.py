@@ -23,11 +23,9 @@ def save_figure(fig, path: str | Path, dpi: float | None = None) -> Path:
 
 def plot_success(rows: list[dict], path: str | Path, variants: list[str] | None = None,
                  tasks: list[str] | None = None, title: str = "Success rate") -> Path:
-    """Grouped bars (tasks on x, one bar per variant): pooled success rate with Wilson 95 % error bars.
-
-    The bar is the pooled rate, which equals the seed mean when every seed has the same number
-    of episodes, and always lies inside its Wilson interval. Missing cells draw no bar.
-    """
+    """Grouped bars (tasks on x, one bar per variant): the mean success over training seeds, with error bars of its
+    95 % interval with the seeds as the units (Cell.seed_interval: a bootstrap over seeds, then episodes). Missing
+    cells draw no bar."""
     import matplotlib
     matplotlib.use("Agg")  # headless: no display on CI or cluster nodes
     import matplotlib.pyplot as plt
@@ -43,7 +41,7 @@ def plot_success(rows: list[dict], path: str | Path, variants: list[str] | None 
             if not cell.episodes:  # no finished run: mark the gap instead of a silent hole
                 ax.text(x, 1, "n/a", ha="center", va="bottom", fontsize=7, color="grey", rotation=90)
                 continue
-            rate, (lo, hi) = cell.pooled_rate, cell.wilson
+            rate, (lo, hi) = cell.mean, cell.seed_interval
             xs.append(x)
             heights.append(100 * rate)
             low.append(100 * max(0.0, rate - lo))
@@ -55,7 +53,7 @@ def plot_success(rows: list[dict], path: str | Path, variants: list[str] | None 
     ax.set_xlim(-0.5, len(table.tasks) - 0.5)
     ax.set_ylim(0, 112)
     ax.set_ylabel("success rate (%)")
-    ax.set_title(f"{title} (error bars: Wilson 95 % on pooled episodes)", fontsize=10)
+    ax.set_title(f"{title}\nerror bars: 95 % with training seeds as the units", fontsize=10)
     # explicit handles: a variant without any finished run draws no bar, and its legend entry would lose its colour
     handles = [Patch(color=f"C{i}", label=variant) for i, variant in enumerate(table.variants)]
     ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))

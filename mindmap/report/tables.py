@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
-from mindmap.report.stats import sample_std, wilson_interval
+from mindmap.report.stats import sample_std, seed_interval, wilson_interval
 from mindmap.report.store import run_key
 
 TASK_TITLES = {"cube_stacking": "Cube Stacking", "mug_in_drawer": "Mug in Drawer",
@@ -28,9 +28,12 @@ def task_title(task: str) -> str:
 
 @dataclass
 class Cell:
-    """Statistics of one (variant, task): over seeds (mean, sample std) and pooled over episodes (Wilson)."""
+    """Statistics of one (variant, task): over seeds (mean, sample std, the hierarchical bootstrap interval over
+    seeds then episodes) and pooled over episodes (Wilson)."""
     seed_rates: dict[int, float] = field(default_factory=dict)
     seed_episodes: dict[int, int] = field(default_factory=dict)
+    seed_successes: dict[int, int] = field(default_factory=dict)
+    parts: list = field(default_factory=list)  # average cells: the task cells averaged
     successes: int = 0
     episodes: int = 0
     failed: int = 0
@@ -57,6 +60,16 @@ class Cell:
     @property
     def wilson(self) -> tuple[float, float] | None:
         return wilson_interval(self.successes, self.episodes) if self.episodes else None
+
+    def seed_counts(self) -> list[tuple[int, int]]:
+        return [(self.seed_successes[s], self.seed_episodes[s]) for s in sorted(self.seed_successes)]
+
+    @property
+    def seed_interval(self) -> tuple[float, float] | None:
+        """95 % interval of the mean with training seeds as the units (mindmap.report.stats.seed_interval);
+        an average's resamples every task it averages."""
+        cells = [c.seed_counts() for c in (self.parts or [self]) if c.seed_successes]
+        return seed_interval(cells) if cells else None
 
 
 @dataclass
@@ -95,6 +108,7 @@ def aggregate(rows: list[dict], variants: list[str] | None = None, tasks: list[s
             continue
         cell.seed_rates[seed] = row["successes"] / row["episodes"]
         cell.seed_episodes[seed] = row["episodes"]
+        cell.seed_successes[seed] = row["successes"]
         cell.successes += row["successes"]
         cell.episodes += row["episodes"]
     average, covered = {}, {}
@@ -105,7 +119,7 @@ def aggregate(rows: list[dict], variants: list[str] | None = None, tasks: list[s
 
 def _average_cell(cells: list[Cell]) -> tuple[Cell, int]:
     present = [c for c in cells if c.has_data]
-    average = Cell(failed=sum(c.failed for c in cells))
+    average = Cell(failed=sum(c.failed for c in cells), parts=present)
     if len({c.episodes for c in present}) == 1:  # only then is the pooled rate the mean of the task means
         average.successes, average.episodes = sum(c.successes for c in present), sum(c.episodes for c in present)
     if present:
@@ -123,7 +137,8 @@ def percent(x: float) -> str:
 
 
 def format_cell(cell: Cell, note: str = "") -> str:
-    """`47 % ± 5 [38-56]`: mean ± sample std over seeds [Wilson 95 % on pooled episodes]; `–` when no data."""
+    """`47 % ± 5 [38-56] {30-62}`: mean ± sample std over seeds [Wilson 95 % on pooled episodes] {hierarchical
+    bootstrap 95 % over seeds, then episodes}; `–` when no data."""
     mean = cell.mean
     if mean is None:
         return MISSING + (f" ({cell.failed} failed)" if cell.failed else "")
@@ -133,6 +148,9 @@ def format_cell(cell: Cell, note: str = "") -> str:
     if cell.wilson is not None:  # an average over tasks with unequal episode counts has none
         lo, hi = cell.wilson
         text += f" [{percent(lo)}-{percent(hi)}]"
+    if cell.seed_interval is not None:
+        lo, hi = cell.seed_interval
+        text += f" {{{percent(lo)}-{percent(hi)}}}"
     return text + note
 
 
@@ -159,8 +177,9 @@ def _legend(table: Table) -> str:
     episodes = sorted({n for c in table.cells.values() for n in c.seed_episodes.values()})
     counts = (f" Seeds per cell: {_span(seeds)}; episodes per seed: {_span(episodes)}." if seeds else "")
     return ("Cells: mean success over seeds ± sample std over seeds (omitted with one seed) "
-            f"[95 % Wilson interval on the pooled episodes]; average = mean of the task means (its interval only "
-            f"when every task has as many episodes); "
+            f"[95 % Wilson interval on the pooled episodes, as if every episode were independent] "
+            "{95 % interval with training seeds as the units: a hierarchical bootstrap, seeds then episodes}; "
+            f"average = mean of the task means (its Wilson interval only when every task has as many episodes); "
             f"{MISSING} = no finished run.{counts}")
 
 

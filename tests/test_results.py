@@ -180,6 +180,38 @@ def test_average_spread_is_over_per_seed_averages():
     assert average.spread == pytest.approx(report.sample_std([0.4, 0.7]))  # seed 0: (.2+.6)/2, seed 1: (.4+1)/2
 
 
+MUG_MINDMAP, MUG_BLENDING = [(38, 50), (32, 50), (21, 50)], [(40, 50), (43, 50), (34, 50)]  # results/paper, ablations
+
+
+def test_seed_interval_is_wider_than_pooled_when_seeds_differ_and_binomial_for_one_seed():
+    from mindmap.report.stats import seed_interval
+    lo, hi = seed_interval([MUG_MINDMAP])
+    wilson = report.wilson_interval(91, 150)
+    assert lo < wilson[0] and hi > wilson[1]  # seeds 76 / 64 / 42 %: their spread is the uncertainty
+    assert seed_interval([MUG_MINDMAP]) == (lo, hi)  # the same numbers on every run
+    one = seed_interval([[(25, 50)]])
+    assert one[0] == pytest.approx(0.36, abs=0.03) and one[1] == pytest.approx(0.64, abs=0.03)  # a binomial's
+    same = seed_interval([[(25, 50)]] * 2)  # two tasks resampled on their own: the mean of two narrows it
+    assert same[1] - same[0] < one[1] - one[0]
+    with pytest.raises(ValueError, match="episodes > 0"):
+        seed_interval([[(1, 0)]])
+
+
+def test_seed_difference_uses_the_seeds_as_units():
+    from scipy.stats import ttest_ind
+
+    from mindmap.report.stats import seed_difference
+    test = seed_difference([MUG_BLENDING], [MUG_MINDMAP])
+    assert test["difference"] == pytest.approx((117 - 91) / 150)
+    rates = ([s / n for s, n in MUG_BLENDING], [s / n for s, n in MUG_MINDMAP])
+    assert test["welch_p"] == pytest.approx(ttest_ind(*rates, equal_var=False).pvalue) == pytest.approx(0.22, abs=0.01)
+    lo, hi = test["interval"]
+    assert lo < 0 < test["difference"] < hi  # pooled Fisher says p = 0.002; over three seeds it is not clear
+    strong = seed_difference([MUG_MINDMAP], [[(6, 50), (8, 50), (3, 50)]])  # mindmap against diffuser_actor
+    assert strong["interval"][0] > 0.25 and strong["welch_p"] < 0.05
+    assert seed_difference([[(5, 10)]], [[(1, 10)]])["welch_p"] is None  # one seed each: no seed-level test
+
+
 # ---------------------------------------------------------------- table.md, success.png, CLI
 
 def test_table_md_cells_missing_and_failed(tmp_path):
@@ -187,9 +219,9 @@ def test_table_md_cells_missing_and_failed(tmp_path):
     text = path.read_text()
     lines = text.splitlines()
     assert lines[0] == "| variant | average | Cube Stacking | Mug in Drawer |"
-    assert lines[2].startswith("| mindmap | 70 % |")  # one common seed: no spread; 20 and 10 episodes: no interval
-    assert "| 50 % ± 14 [30-70] | 90 % [60-98] |" in lines[2]
-    assert lines[3] == "| recon_only | 20 % [6-51] (1/2 tasks) | 20 % [6-51] | – (1 failed) |"
+    assert lines[2].startswith("| mindmap | 70 % {52-85} |")  # one common seed: no spread; 20 and 10 episodes: no Wilson
+    assert "| 50 % ± 14 [30-70] {25-75} | 90 % [60-98] {70-100} |" in lines[2]
+    assert lines[3] == "| recon_only | 20 % [6-51] {0-50} (1/2 tasks) | 20 % [6-51] {0-50} | – (1 failed) |"
     assert "Failed runs: 1" in text and "- recon_only / mug_in_drawer / seed 0: RuntimeError: out of memory" in text
     assert "Wilson" in text and "Seeds per cell: 1-2; episodes per seed: 10." in text
 
@@ -254,17 +286,17 @@ def test_reproduce_paper_table_from_csvs(tmp_path, capsys):
     assert out.read_text() == text
     table1, table2 = text.split("## Table 1")[1].split("## Table 2")
     # ours beside the published numbers
-    assert "| mindmap | 68 % (humanoid 65 %) | 76 % (humanoid 80 %) | 50 % [24-76] | 47 % |" in table1
+    assert "| mindmap | 68 % {51-82} (humanoid 65 %) | 76 % (humanoid 80 %) | 50 % [24-76] {20-80} | 47 % |" in table1
     assert "| GR00T N1 | not runnable here | – (humanoid 54 %) | n/a | – |" in table1
     assert "no offline weights" in table1 and "~2B" in table1
     assert "diffuser_actor × Mug in Drawer (1 failed)" in table1 and "privileged_camera (all tasks)" in table1
     assert ("paper-success1/runs.csv: diffuser_actor × Stick in Bin (seeds 0), mindmap × Stick in Bin (seeds 1): "
             "upper bounds, counted before") in table1
-    assert "| 70 % [40-89] | 78 % |" in table1  # drill: the current 7/10, not the superseded 10/10
-    assert "| 60 % ± 42 [39-78] | 82 % |" in table1  # stick: seed 0's 9/10 and the superseded seed 1's 3/10
-    assert "| – | 21 % | 20 % [6-51] | 14 % |" in table1  # stick: the superseded DA run fills the gap
-    assert "| mindmap (baseline) | 70 % [" in table2 and "| 40 % [17-69] | 47 % |" in table2
-    assert "| reconstruction only | 30 % [11-60] (1/2 tasks) | 63 % |" in table2
+    assert "| 70 % [40-89] {40-100} | 78 % |" in table1  # drill: the current 7/10, not the superseded 10/10
+    assert "| 60 % ± 42 [39-78] {15-100} | 82 % |" in table1  # stick: seed 0's 9/10 and the superseded seed 1's 3/10
+    assert "| – | 21 % | 20 % [6-51] {0-50} | 14 % |" in table1  # stick: the superseded DA run fills the gap
+    assert "| mindmap (baseline) | 70 % [" in table2 and "| 40 % [17-69] {10-70} | 47 % |" in table2
+    assert "| reconstruction only | 30 % [11-60] {0-60} (1/2 tasks) | 63 % |" in table2
     assert "| 31 % |" in table2 and "| 98 % |" in table2 and "no_vfm (all tasks)" in table2
 
 
@@ -287,7 +319,7 @@ def test_reproduce_paper_table_runs_the_sweeps_without_from(tmp_path, monkeypatc
     assert code == 1  # a failed sweep makes the script fail too, after printing what there is
     assert [c[:3] for c in calls] == [["paper", "--preset", "smoke"], ["ablations", "--preset", "smoke"]]
     assert calls[0][-2:] == ["--jobs", "2"] and (tmp_path / "paper-smoke" / "runs.csv").exists()
-    assert "| mindmap | 60 % [31-83] (1/4 tasks) |" in capsys.readouterr().out
+    assert "| mindmap | 60 % [31-83] {30-90} (1/4 tasks) |" in capsys.readouterr().out
 
 
 def test_plot_training_draws_a_warm_started_stage_after_its_parent(tmp_path):

@@ -1,0 +1,122 @@
+"""Check that a published table follows from its evidence: every row has its episodes and agrees with them, the
+seeds and episode seeds are the protocol's, a cell's runs differ only in their seed, every config hash is the one
+the protocol builds, and table.md and paper_comparison.md regenerate byte for byte.
+
+    python -m mindmap.results verify results/paper results/ablations
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from mindmap.cache import stage_dir, stage_hash
+from mindmap.config_io import load_config, to_dict
+from mindmap.errors import ConfigError
+from mindmap.registry import RegistryError
+from mindmap.report.paper import CPU_PRESET, comparison_markdown, load_sweeps
+from mindmap.report.store import read_runs, run_key
+from mindmap.report.tables import table_markdown
+from mindmap.stages.evaluate import read_episodes_csv
+from mindmap.sweeps.warm_start import stage_schedule, training_stages
+from mindmap.variants import build_config
+
+PROTOCOL_SEEDS = (0, 1, 2)
+PROTOCOL_PRESET = "cpu"
+COMPARISON = "paper_comparison.md"  # beside the published sweeps' directories
+
+
+def run_name(row: dict) -> str:
+    """The run's directory name under <results>/episodes/, as the eval stage names it."""
+    return f"{row['task']}-{row['variant']}-s{row['seed']}-{row['config_hash']}"
+
+
+def protocol_config(row: dict):
+    """The config the published protocol runs for this row: the cpu preset, trained in its warm-started stages."""
+    cfg = build_config(row["task"], row["variant"], row["seed"], PROTOCOL_PRESET)
+    return training_stages(cfg, stage_schedule(None, PROTOCOL_PRESET, row["task"]), Path("runs"))[-1]
+
+
+def _without_seed(cfg) -> dict:
+    """The config with what differs between seeds of one cell by design removed: the seed, and the earlier stage's
+    directory (named by seed and hash)."""
+    return to_dict(replace(cfg, seed=0, train=replace(cfg.train, init_from="")))
+
+
+def check_rows(directory: Path) -> list[str]:
+    """One line per problem found in directory/runs.csv against directory/episodes/."""
+    problems, cells = [], {}
+    rows = read_runs(directory / "runs.csv")
+    keys = [run_key(r) for r in rows]
+    if len(set(keys)) != len(keys):
+        problems.append(f"{directory}/runs.csv: a run appears twice")
+    for row in rows:
+        name = run_name(row)
+        where = f"{directory.name}/{name}"
+        if row["status"] != "ok":
+            problems.append(f"{where}: status {row['status']} ({row['error'][:80]})")
+            continue
+        if row["seed"] not in PROTOCOL_SEEDS:
+            problems.append(f"{where}: seed {row['seed']}, the protocol's are {PROTOCOL_SEEDS}")
+        try:
+            expected = stage_hash(protocol_config(row), "eval")
+        except (ConfigError, RegistryError) as err:
+            problems.append(f"{where}: no protocol config ({err})")
+            expected = None
+        if expected is not None and expected != row["config_hash"]:
+            problems.append(f"{where}: config_hash {row['config_hash']}, the protocol builds {expected}")
+        run_dir = directory / "episodes" / name
+        if not (run_dir / "episodes.csv").is_file():
+            problems.append(f"{where}: no episodes (episodes/{name}/episodes.csv)")
+            continue
+        episodes = read_episodes_csv(run_dir / "episodes.csv")
+        successes = sum(e.success for e in episodes)
+        if (len(episodes), successes) != (row["episodes"], row["successes"]):
+            problems.append(f"{where}: runs.csv says {row['successes']}/{row['episodes']}, its episodes "
+                            f"{successes}/{len(episodes)}")
+        cfg = load_config(run_dir)
+        if stage_hash(cfg, "eval") != row["config_hash"]:
+            problems.append(f"{where}: its config.json hashes to {stage_hash(cfg, 'eval')}, not {row['config_hash']}")
+        if stage_dir(cfg, Path("runs"), "eval").name != name:
+            problems.append(f"{where}: its config.json is of another run ({stage_dir(cfg, Path('runs'), 'eval').name})")
+        wanted = [cfg.eval.seed_offset + i for i in range(cfg.eval.episodes)]
+        if [e.seed for e in episodes] != wanted or cfg.eval.seed_offset != 1_000_000:
+            problems.append(f"{where}: episode seeds are not the test seeds 1,000,000 + 0..{cfg.eval.episodes - 1}")
+        cells.setdefault((row["task"], row["variant"]), []).append((row["seed"], _without_seed(cfg)))
+    for (task, variant), runs in cells.items():
+        if any(data != runs[0][1] for _, data in runs[1:]):
+            problems.append(f"{directory.name}/{task}/{variant}: its seeds' configs differ in more than the seed")
+    return problems
+
+
+def check_table(directory: Path) -> list[str]:
+    """table.md must be what `python -m mindmap.results DIR/runs.csv` writes (rows and columns in runs.csv order)."""
+    path = directory / "table.md"
+    if not path.is_file():
+        return [f"{directory}: no table.md"]
+    rows = read_runs(directory / "runs.csv")
+    text = path.read_text(encoding="utf-8")
+    fresh = table_markdown(rows, title=directory.name)
+    return [] if fresh == text else [f"{path}: differs from what runs.csv gives (python -m mindmap.results "
+                                     f"{directory / 'runs.csv'} rewrites it)"]
+
+
+def check_comparison(root: Path) -> list[str]:
+    """root/paper_comparison.md must be what tools/reproduce_paper_table.py writes from root's rows."""
+    path = root / COMPARISON
+    if not path.is_file():
+        return []
+    fresh = comparison_markdown(load_sweeps(root, CPU_PRESET))
+    return [] if fresh == path.read_text(encoding="utf-8") else [
+        f"{path}: differs from what the rows give (tools/reproduce_paper_table.py --from {root} --out {path})"]
+
+
+def verify(directories: list[Path]) -> list[str]:
+    """Every problem in the directories' rows and tables, and in the paper comparison of their common parent."""
+    problems = []
+    for directory in directories:
+        if not (directory / "runs.csv").is_file():
+            raise ConfigError(f"{directory}: no runs.csv; expected a published results directory")
+        problems += check_rows(directory) + check_table(directory)
+    for root in dict.fromkeys(Path(d).parent for d in directories):
+        problems += check_comparison(root)
+    return problems

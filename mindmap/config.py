@@ -36,6 +36,15 @@ class Range:
         return f"{kind} <= {self.high:g}" if self.high is not None else kind
 
 
+DEV_SEED_SHIFT = 500_000  # dev episode seeds start this far above the test seeds
+DEMO_TRIES_PER_DEMO, DEMO_EXTRA_TRIES = 3, 10  # the demos stage gives up after 3 * num_demos + 10 seeds
+
+
+def demo_seed_budget(num_demos: int) -> int:
+    """How many seeds from task.demo_seed_offset the demos stage may try (a failing expert skips its seed)."""
+    return DEMO_TRIES_PER_DEMO * num_demos + DEMO_EXTRA_TRIES
+
+
 def count(low: int = 1) -> Range:
     return Range(low=low, integer=True)
 
@@ -193,17 +202,25 @@ class TrainConfig:
 @dataclass(frozen=True)
 class EvalConfig:
     """Closed-loop evaluation in the simulator (the eval stage)."""
-    episodes: int = 100               # episodes per run, seeds seed_offset, seed_offset + 1, ...
-    seed_offset: int = 1_000_000      # eval seeds start here: disjoint from demo seeds by construction
+    episodes: int = 100               # episodes per run (their seeds: EvalConfig.seeds())
+    seed_offset: int = 1_000_000      # test seeds start here, dev seeds DEV_SEED_SHIFT above: both above every demo seed
+    # test: the published episodes, evaluated once per row; dev: other episodes, for choosing protocols and methods
+    split: Literal["test", "dev"] = "test"
     integrate_every: int = 1          # integrate the ego frame every k control steps (match record_every)
     max_steps: int = 500              # closed-loop episode cap in control steps
 
     SECTION: ClassVar[str] = "eval"
-    RANGES: ClassVar[dict] = {"episodes": count(1), "seed_offset": count(0), "integrate_every": count(1),
-                             "max_steps": count(1)}
+    RANGES: ClassVar[dict] = {"episodes": Range(1, DEV_SEED_SHIFT, integer=True), "seed_offset": count(0),
+                             "integrate_every": count(1), "max_steps": count(1)}
 
     def __post_init__(self):
         check_ranges(self)
+
+    def seeds(self) -> list[int]:
+        """The episode seeds of this split: test seed_offset + i, dev seed_offset + DEV_SEED_SHIFT + i; with
+        episodes <= DEV_SEED_SHIFT the two never share a seed."""
+        first = self.seed_offset + (DEV_SEED_SHIFT if self.split == "dev" else 0)
+        return list(range(first, first + self.episodes))
 
 
 @dataclass(frozen=True)
@@ -223,6 +240,11 @@ class ExperimentConfig:
     def __post_init__(self):
         if not count(0).allows(self.seed):
             raise ConfigError(f"seed={self.seed!r}: expected {count(0)}")
+        last_demo_seed = self.task.demo_seed_offset + demo_seed_budget(self.task.num_demos) - 1
+        if last_demo_seed >= self.eval.seed_offset:
+            raise ConfigError(f"eval.seed_offset={self.eval.seed_offset}: expected above every demo seed "
+                              f"(task.demo_seed_offset + {demo_seed_budget(self.task.num_demos)} tries = "
+                              f"{last_demo_seed + 1}), so no episode is evaluated that a demo was made from")
 
 
 SECTIONS = ("task", "reconstruction", "features", "model", "diffusion", "train", "eval")

@@ -100,7 +100,7 @@ def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> 
     """All four stages of one run; returns its runs.csv row."""
     evaluation = eval_stage(cfg, root, progress)
     training = read_done(stage_dir(cfg, root, "train"))
-    return run_row(cfg.task.name, cfg.variant, cfg.seed, episodes=evaluation["episodes"],
+    return run_row(cfg.task.name, cfg.variant, cfg.seed, split=cfg.eval.split, episodes=evaluation["episodes"],
                    successes=evaluation["successes"], train_time_s=round(training["wall_s"], 1),
                    eval_time_s=round(evaluation["wall_s"], 1), config_hash=stage_hash(cfg, "eval"),
                    # the commit the evaluation ran on, also when another sweep reuses the cached run
@@ -134,5 +134,5 @@ def run_job(job: tuple[str, str, tuple[str, ...]]) -> dict:
 
 
 def failed_row(cfg: ExperimentConfig, error: BaseException) -> dict:
-    return run_row(cfg.task.name, cfg.variant, cfg.seed, config_hash=stage_hash(cfg, "eval"),
+    return run_row(cfg.task.name, cfg.variant, cfg.seed, split=cfg.eval.split, config_hash=stage_hash(cfg, "eval"),
                    git_commit=loaded_commit(), error=error)

@@ -45,7 +45,7 @@ def evaluate_pretrained(job: tuple[str, int, str, int]) -> dict:
     results, shown, start = [], None, time.perf_counter()
     try:
         for i in range(cfg.eval.episodes):
-            result = run_episode(env, actor, cfg.eval.seed_offset + i, cfg)
+            result = run_episode(env, actor, cfg.eval.seeds()[i], cfg)
             results.append(result)
             write_episodes_csv(results, out / "episodes.csv")
             if shown is None or (result.success and not shown[0].success):

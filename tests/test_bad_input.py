@@ -28,7 +28,7 @@ def files_under(path: Path) -> list[Path]:
 # ---------------------------------------------------------------- counts and sizes
 
 @pytest.mark.parametrize("override, message", [
-    ("eval.episodes=-3", "eval.episodes=-3: expected a whole number >= 1"),
+    ("eval.episodes=-3", "eval.episodes=-3: expected a whole number in [1, 500000]"),
     ("train.iterations=-5", "train.iterations=-5: expected a whole number >= 1"),
     ("task.num_demos=0", "task.num_demos=0: expected a whole number >= 1"),
     ("reconstruction.blend_alpha=0", "reconstruction.blend_alpha=0.0: expected a number in (0, 1]"),
@@ -53,7 +53,7 @@ def test_out_of_range_counts_exit_2_on_every_cli_and_write_nothing(tmp_path):
         result = cli("mindmap.sweep", *sweep, *extra)
         assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
     result = cli("mindmap.evaluate", "--actor", "idle", "--preset", "smoke", "--episodes", "-2")
-    assert result.returncode == 2 and "eval.episodes=-2: expected a whole number >= 1" in result.stderr
+    assert result.returncode == 2 and "eval.episodes=-2: expected a whole number in [1, 500000]" in result.stderr
     result = cli("mindmap.demos", "--task", "cube_stacking", "--preset", "smoke", "--num", "-1",
                  "--out", str(tmp_path / "demos"))
     assert result.returncode == 2 and "task.num_demos=-1" in result.stderr

@@ -1,3 +1,4 @@
+import typing
 from pathlib import Path
 
 import pytest
@@ -124,7 +125,10 @@ def test_a_later_field_at_its_default_leaves_every_stage_hash_as_before():
     for key in LATER_FIELDS:
         section, name = key.split(".")
         value = getattr(getattr(cfg, section), name)  # a preset may set the field already
-        flipped = (not value) if isinstance(value, bool) else value + 1 if isinstance(value, int) else value + 0.01
+        if isinstance(value, str):  # a Literal: its other allowed value
+            flipped = next(v for v in typing.get_args(typing.get_type_hints(type(getattr(cfg, section)))[name]) if v != value)
+        else:
+            flipped = (not value) if isinstance(value, bool) else value + 1 if isinstance(value, int) else value + 0.01
         changed = replace(cfg, **{section: replace(getattr(cfg, section), **{name: flipped})})
         for stage, parts in STAGE_DEPENDENCIES.items():
             depends = any(p == key or p == section for p in parts)
@@ -145,3 +149,21 @@ def test_task_defaults_set_a_tasks_own_values_and_hash_as_the_same_override():
     assert stage_hash(drill, "demos") == stage_hash(explicit, "demos") != stage_hash(v2, "demos")
     assert stage_hash(drill, "demos") == "503309f06a07"  # Table 1's drill demos (results/paper): a change orphans them
     assert build_config("stick_in_bin", preset="cpu").task.grasp_depth == 0.0
+
+
+def test_dev_episodes_are_neither_test_nor_demo_episodes():
+    """eval.split=dev draws other episode seeds (EvalConfig.seeds) and hashes as another evaluation only; no
+    config can evaluate on a seed the demos stage may record."""
+    from mindmap.config import DEV_SEED_SHIFT, demo_seed_budget
+    for preset in ("paper", "cpu", "smoke"):
+        test = build_config("mug_in_drawer", "mindmap", preset=preset)
+        dev = build_config("mug_in_drawer", "mindmap", preset=preset, overrides=["eval.split=dev"])
+        demos = set(range(test.task.demo_seed_offset, test.task.demo_seed_offset + demo_seed_budget(test.task.num_demos)))
+        assert len(dev.eval.seeds()) == len(test.eval.seeds()) == test.eval.episodes
+        assert not set(dev.eval.seeds()) & set(test.eval.seeds()) and not (set(dev.eval.seeds()) | set(test.eval.seeds())) & demos
+        assert dev.eval.seeds()[0] == test.eval.seed_offset + DEV_SEED_SHIFT
+        assert [stage_hash(dev, s) == stage_hash(test, s) for s in ("demos", "dataset", "train", "eval")] == [True] * 3 + [False]
+    with pytest.raises(ConfigError, match="expected above every demo seed"):
+        build_config("mug_in_drawer", "mindmap", preset="cpu", overrides=["eval.seed_offset=300"])
+    with pytest.raises(ConfigError, match=r"eval.episodes=500001: expected a whole number in \[1, 500000\]"):
+        build_config("mug_in_drawer", "mindmap", preset="cpu", overrides=["eval.episodes=500001"])

@@ -85,6 +85,19 @@ def test_append_run_validates_columns_and_values(tmp_path, change, message):
     assert path.read_bytes() == before
 
 
+def test_rows_say_their_split_and_files_from_before_splits_read_as_test_rows(tmp_path):
+    path = tmp_path / "runs.csv"
+    append_run(path, run_row("mug_in_drawer", "mindmap", 0, split="dev", episodes=4, successes=1, train_time_s=1.0,
+                             eval_time_s=1.0, config_hash="h", git_commit="c"))
+    assert read_runs(path)[0]["split"] == "dev" and path.read_text().startswith("task,variant,seed,split,")
+    with pytest.raises(ValueError, match="split 'val'; allowed: test, dev"):
+        append_run(path, dict(ok("cube_stacking", "mindmap", 0, 4), split="val"))
+    legacy = tmp_path / "legacy.csv"
+    header = ",".join(c for c in report.COLUMNS if c != "split")
+    legacy.write_text(header + "\nmug_in_drawer,mindmap,0,50,38,0.76,1.0,2.0,h,c,ok,\n")
+    assert read_runs(legacy)[0]["split"] == "test"
+
+
 def test_failed_row_needs_an_error(tmp_path):
     with pytest.raises(ValueError, match="non-empty error"):
         append_run(tmp_path / "runs.csv", dict(failed("t", "v", 0), error=""))

@@ -220,3 +220,17 @@ def test_a_published_table_refuses_rows_from_uncommitted_code(tmp_path, monkeypa
         assert main(run + extra + ["--launcher", "slurm"]) == 2
         assert "sbatch not found" in capsys.readouterr().err
     assert not target.exists()
+
+
+def test_a_published_table_refuses_dev_split_rows(tmp_path, monkeypatch, capsys):
+    """Protocol choices are made on the dev episodes; a published table holds the test episodes only."""
+    from mindmap import pipeline
+    from mindmap.sweeps.definition import PUBLISHED_DIR, default_out_dir
+    monkeypatch.setattr(pipeline, "loaded_commit", lambda: "abc1234")
+    run = ["ablations", "--preset", "smoke", "--seeds", "0", "--cache", str(tmp_path / "cache"), "--set",
+           "eval.split=dev"]
+    target = PUBLISHED_DIR / "not-a-table-test"
+    assert main(run + ["--out", str(target)]) == 2 and not target.exists()
+    assert "holds test-split rows only" in capsys.readouterr().err
+    assert default_out_dir("paper", "cpu", tmp_path, "dev").name == "paper-cpu-dev"
+    assert default_out_dir("paper", "cpu", tmp_path).name == "paper-cpu"

@@ -15,9 +15,11 @@ from pathlib import Path
 from mindmap.atomic import atomic_write_text, csv_text
 from mindmap.locks import exclusive_lock
 
-COLUMNS = ("task", "variant", "seed", "episodes", "successes", "success_rate", "train_time_s",
+COLUMNS = ("task", "variant", "seed", "split", "episodes", "successes", "success_rate", "train_time_s",
            "eval_time_s", "config_hash", "git_commit", "status", "error")
+LEGACY_COLUMNS = tuple(c for c in COLUMNS if c != "split")  # files written before splits existed: all test rows
 STATUSES = ("ok", "failed")
+SPLITS = ("test", "dev")  # eval.split: the episodes a row was evaluated on
 INT_COLUMNS = ("seed", "episodes", "successes")
 FLOAT_COLUMNS = ("success_rate", "train_time_s", "eval_time_s")
 # numbers a failed run may not have; an ok run must have all of them
@@ -28,14 +30,14 @@ RunKey = tuple  # (task, variant, seed)
 
 # ---------------------------------------------------------------- rows
 
-def run_row(task: str, variant: str, seed: int, *, episodes: int | None = None, successes: int | None = None,
-            train_time_s: float | None = None, eval_time_s: float | None = None, config_hash: str = "",
-            git_commit: str = "", error: str | BaseException | None = None) -> dict:
+def run_row(task: str, variant: str, seed: int, *, split: str = "test", episodes: int | None = None,
+            successes: int | None = None, train_time_s: float | None = None, eval_time_s: float | None = None,
+            config_hash: str = "", git_commit: str = "", error: str | BaseException | None = None) -> dict:
     """A complete runs.csv row; status is "failed" when `error` is given, success_rate is computed."""
     rate = successes / episodes if episodes and successes is not None else None
     if error is not None and not isinstance(error, str):
         error = f"{type(error).__name__}: {error}"
-    return {"task": task, "variant": variant, "seed": seed, "episodes": episodes, "successes": successes,
+    return {"task": task, "variant": variant, "seed": seed, "split": split, "episodes": episodes, "successes": successes,
             "success_rate": rate, "train_time_s": train_time_s, "eval_time_s": eval_time_s,
             "config_hash": config_hash, "git_commit": git_commit,
             "status": "failed" if error is not None else "ok", "error": error or ""}
@@ -77,6 +79,8 @@ def validate_row(row: dict) -> dict:
             raise ValueError(f"runs.csv row: {name} is empty; expected a name")
     if typed["seed"] is None:
         raise ValueError("runs.csv row: seed is empty; expected an integer")
+    if typed["split"] not in SPLITS:
+        raise ValueError(f"runs.csv row: split {typed['split']!r}; allowed: {', '.join(SPLITS)}")
     if typed["status"] == "ok":
         _check_ok_row(typed)
     elif not typed["error"]:
@@ -135,12 +139,13 @@ def read_runs(csv_path: str | Path) -> list[dict]:
         reader = csv.DictReader(handle)
         if reader.fieldnames is None:
             return []
-        if tuple(reader.fieldnames) != COLUMNS:
+        legacy = tuple(reader.fieldnames) == LEGACY_COLUMNS
+        if tuple(reader.fieldnames) != COLUMNS and not legacy:
             raise ValueError(f"{path}: header {reader.fieldnames} is not the runs.csv schema {list(COLUMNS)}")
         rows = []
         for line, row in enumerate(reader, start=2):
             try:
-                rows.append(validate_row(row))
+                rows.append(validate_row(dict(row, split="test") if legacy else row))
             except ValueError as err:
                 raise ValueError(f"{path}:{line}: {err}") from None
     return rows

@@ -55,6 +55,8 @@ def check_rows(directory: Path) -> list[str]:
         if row["status"] != "ok":
             problems.append(f"{where}: status {row['status']} ({row['error'][:80]})")
             continue
+        if row["split"] != "test":
+            problems.append(f"{where}: split {row['split']}; a published table holds test rows only")
         if row["seed"] not in PROTOCOL_SEEDS:
             problems.append(f"{where}: seed {row['seed']}, the protocol's are {PROTOCOL_SEEDS}")
         try:
@@ -78,8 +80,8 @@ def check_rows(directory: Path) -> list[str]:
             problems.append(f"{where}: its config.json hashes to {stage_hash(cfg, 'eval')}, not {row['config_hash']}")
         if stage_dir(cfg, Path("runs"), "eval").name != name:
             problems.append(f"{where}: its config.json is of another run ({stage_dir(cfg, Path('runs'), 'eval').name})")
-        wanted = [cfg.eval.seed_offset + i for i in range(cfg.eval.episodes)]
-        if [e.seed for e in episodes] != wanted or cfg.eval.seed_offset != 1_000_000:
+        wanted = list(range(1_000_000, 1_000_000 + cfg.eval.episodes))
+        if [e.seed for e in episodes] != wanted or cfg.eval.seeds() != wanted:
             problems.append(f"{where}: episode seeds are not the test seeds 1,000,000 + 0..{cfg.eval.episodes - 1}")
         cells.setdefault((row["task"], row["variant"]), []).append((row["seed"], _without_seed(cfg)))
     for (task, variant), runs in cells.items():

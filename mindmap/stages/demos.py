@@ -3,7 +3,7 @@
 One HDF5 file per successful episode (mindmap.data.demo_file), named by seed and written atomically, so
 a rerun resumes: finished seeds are not redone. Episode i tries seed demo_seed_offset + i; seeds whose
 expert episode fails are listed in DIR/skipped.json and skipped on reruns; only successes count toward N.
-Evaluation seeds (EvalConfig.seed_offset = 1_000_000) are disjoint from these by construction.
+Evaluation seeds (EvalConfig.seeds(): from 1,000,000) are above every seed this may try, by construction.
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 from mindmap import console
 from mindmap.atomic import atomic_write_text
 from mindmap.checksums import damaged_files, write_manifest
-from mindmap.config import ExperimentConfig
+from mindmap.config import ExperimentConfig, demo_seed_budget
 from mindmap.data.demo_file import (episode_filename, episode_from_record, list_episodes, load_skipped, read_episode,
                                     write_episode)
 from mindmap.errors import CorruptFileError
@@ -21,7 +21,6 @@ from mindmap.parallel import default_workers, episode_pool, in_order
 from mindmap.tasks import get_task
 from mindmap.tasks.executor import run_expert_episode
 
-MAX_ATTEMPT_FACTOR = 3   # give up after 3 * num + 10 seeds: an expert that fails that often is broken
 
 
 def damaged_demos(out_dir: Path) -> list[str]:
@@ -91,7 +90,7 @@ def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None =
     num = cfg.task.num_demos if num is None else int(num)
     skipped = load_skipped(out_dir)
     first = cfg.task.demo_seed_offset
-    seeds = [s for s in range(first, first + MAX_ATTEMPT_FACTOR * num + 10) if str(s) not in skipped]
+    seeds = [s for s in range(first, first + demo_seed_budget(num)) if str(s) not in skipped]  # then it is broken
     done: list[Path] = []
     bar = tqdm(total=num, desc=f"demos {cfg.task.name}", unit="demo", disable=not console.show_progress(progress))
     pool = episode_pool(workers)
@@ -116,5 +115,5 @@ def generate_demos(cfg: ExperimentConfig, out_dir: str | Path, num: int | None =
         _close_env()
     if len(done) < num:
         raise RuntimeError(f"{cfg.task.name}: only {len(done)} of {num} demos after "
-                           f"{MAX_ATTEMPT_FACTOR * num + 10} seeds ({len(skipped)} failed, see skipped.json)")
+                           f"{demo_seed_budget(num)} seeds ({len(skipped)} failed, see skipped.json)")
     return done

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import csv
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -172,7 +172,7 @@ def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
 def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | None = None,
              episodes: int | None = None, out_csv: Path | None = None, progress: bool = True,
              resume: bool = False, policy_actor=None) -> list[EpisodeResult]:
-    """Evaluate over held-out seeds eval.seed_offset + i, in seed order.
+    """Evaluate over the held-out seeds of eval.split (EvalConfig.seeds()), in seed order.
 
     Each finished episode is written to `out_csv` at once (atomically, all rows so far), so a
     killed evaluation loses at most the episode in progress; with resume=True the episodes
@@ -182,7 +182,7 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     n = episodes if episodes is not None else cfg.eval.episodes
     if n < 1:
         raise ConfigError(f"episodes={n}: expected at least 1")
-    seeds = [cfg.eval.seed_offset + i for i in range(n)]
+    seeds = replace(cfg.eval, episodes=n).seeds()
     done = {r.seed: r for r in read_episodes_csv(out_csv)} if resume and out_csv and Path(out_csv).is_file() else {}
     todo = [seed for seed in seeds if seed not in done]
     if todo:

@@ -41,9 +41,10 @@ def load_sweep(name_or_path: str) -> dict:
     return {"name": path.stem, **data}
 
 
-def default_out_dir(sweep: str, preset: str, cache: Path) -> Path:
-    """Beside the cache, never under results/: the published tables there change only when --out names them."""
-    return Path(cache) / "results" / f"{sweep}-{preset}"
+def default_out_dir(sweep: str, preset: str, cache: Path, split: str = "test") -> Path:
+    """Beside the cache, never under results/: the published tables there change only when --out names them.
+    Dev-split runs get their own directory (<sweep>-<preset>-dev)."""
+    return Path(cache) / "results" / (f"{sweep}-{preset}" + ("-dev" if split == "dev" else ""))
 
 
 def plan_runs(sweep: dict, preset: str, overrides: list[str], tasks=None, variants=None,

@@ -20,8 +20,12 @@ from mindmap.sweeps.reuse import check_same_configs, published_runs, reuse_publi
 def execute(sweep: dict, configs: list[ExperimentConfig], args,
             earlier: dict[str, tuple[str, ...]], launcher) -> int:
     commit = pipeline.loaded_commit()  # rows this process writes (failed runs included) carry the tree as it starts
-    out = args.out or default_out_dir(sweep["name"], args.preset, args.cache)
-    if commit.endswith("-dirty") and not args.allow_dirty and PUBLISHED_DIR in Path(out).resolve().parents:
+    out = args.out or default_out_dir(sweep["name"], args.preset, args.cache, configs[0].eval.split)
+    into_published = PUBLISHED_DIR in Path(out).resolve().parents
+    if into_published and any(c.eval.split != "test" for c in configs):
+        raise ConfigError(f"--out {out} is a published table: it holds test-split rows only (eval.split=test); "
+                          "write dev-split runs elsewhere (the default --out does)")
+    if commit.endswith("-dirty") and not args.allow_dirty and into_published:
         raise ConfigError(f"--out {out} is a published table and the code has uncommitted changes ({commit}): "
                           "commit them first (its rows name the commit they ran), or pass --allow-dirty")
     try:

@@ -12,7 +12,7 @@ from mindmap.atomic import atomic_write_bytes
 from mindmap.cache import DONE, read_done, stage_dir, stage_hash, stage_lock, write_json
 from mindmap.checksums import write_manifest
 from mindmap.config import ExperimentConfig
-from mindmap.config_io import from_json, save_config
+from mindmap.config_io import from_json, load_config, save_config
 from mindmap.data.dataset import KeyposeDataset, load_meta
 from mindmap.data.sample import PolicyShape
 from mindmap.report.store import git_commit, run_row
@@ -40,7 +40,7 @@ def demos_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
             start = time.perf_counter()
             paths = generate_demos(cfg, out, progress=progress)  # resumable on its own: finished episodes are kept
             write_manifest(out, [p.name for p in paths])
-            write_json(out / DONE, {"wall_s": time.perf_counter() - start})
+            write_json(out / DONE, {"wall_s": time.perf_counter() - start, "git_commit": loaded_commit()})
     return out
 
 
@@ -48,7 +48,7 @@ def dataset_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> P
     demos = demos_stage(cfg, root, progress)
     out = stage_dir(cfg, root, "dataset")
     with stage_lock(out):
-        return build_dataset(cfg, demos, out, progress)
+        return build_dataset(cfg, demos, out, progress, provenance={"git_commit": loaded_commit()})
 
 
 def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:
@@ -61,17 +61,19 @@ def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Pat
         out.mkdir(parents=True, exist_ok=True)
         if (data_dir / "pca.npz").is_file():  # the checkpoint carries its feature reduction with it
             shutil.copyfile(data_dir / "pca.npz", out / "pca.npz")
-        start = time.perf_counter()
         summary = train(cfg, KeyposeDataset(data_dir, "train", cfg.train.val_fraction),
                         KeyposeDataset(data_dir, "val", cfg.train.val_fraction), out,
                         PolicyShape.from_meta(load_meta(data_dir)))
         if not (out / "best.pt").is_file():  # never a finished-looking stage without its checkpoint
             raise RuntimeError(f"{out}: training ended without writing best.pt ({summary})")
-        write_json(out / DONE, {"wall_s": time.perf_counter() - start, "dataset": str(data_dir), **summary})
+        # wall_s: the training's own time, summed over a killed attempt and its resume
+        write_json(out / DONE, {"wall_s": summary["total_seconds"], "dataset": str(data_dir),
+                                "git_commit": loaded_commit(), **summary})
     return out
 
 
 ARCHIVED_FILES = ("episodes.csv", "config.json")  # what results/<sweep>/episodes/<run>/ keeps of a run
+PROVENANCE = "stages.json"  # and, for runs made since it exists, each stage's directory, commit and time
 
 
 @lru_cache(maxsize=1)
@@ -96,12 +98,40 @@ def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict
     return read_done(out)
 
 
+def training_chain(cfg: ExperimentConfig, root: Path) -> list[tuple[Path, dict]]:
+    """(directory, DONE) of the run's training stage and of every earlier stage its weights started from
+    (train.init_from, followed back), latest first; it stops at a stage no longer in the cache."""
+    chain, directory = [], stage_dir(cfg, root, "train")
+    while (directory / DONE).is_file():
+        chain.append((directory, read_done(directory)))
+        source = load_config(directory).train.init_from
+        if not source:
+            break
+        directory = Path(source).parent if source.endswith(".pt") else Path(source)
+    return chain
+
+
+def provenance(cfg: ExperimentConfig, root: Path) -> dict:
+    """Each stage of a finished run: its directory, the commit it ran on and its wall time (stages.json)."""
+    def entry(directory: Path, done: dict) -> dict:
+        return {"dir": directory.name, "git_commit": done.get("git_commit", "unknown"), "wall_s": done.get("wall_s")}
+    dataset = stage_dir(cfg, root, "dataset")
+    meta = load_meta(dataset) if (dataset / "meta.json").is_file() else {}
+    demos = stage_dir(cfg, root, "demos")
+    return {"demos": entry(demos, read_done(demos)) if (demos / DONE).is_file() else None,
+            "dataset": entry(dataset, meta) if meta else None,
+            "train": [entry(d, done) for d, done in training_chain(cfg, root)],
+            "eval": entry(stage_dir(cfg, root, "eval"), read_done(stage_dir(cfg, root, "eval")))}
+
+
 def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
-    """All four stages of one run; returns its runs.csv row."""
+    """All four stages of one run; returns its runs.csv row (train_time_s: summed over its training stages)."""
     evaluation = eval_stage(cfg, root, progress)
-    training = read_done(stage_dir(cfg, root, "train"))
+    stages = provenance(cfg, root)
+    write_json(stage_dir(cfg, root, "eval") / PROVENANCE, stages)
+    train_time = sum(stage["wall_s"] or 0.0 for stage in stages["train"])
     return run_row(cfg.task.name, cfg.variant, cfg.seed, split=cfg.eval.split, episodes=evaluation["episodes"],
-                   successes=evaluation["successes"], train_time_s=round(training["wall_s"], 1),
+                   successes=evaluation["successes"], train_time_s=round(train_time, 1),
                    eval_time_s=round(evaluation["wall_s"], 1), config_hash=stage_hash(cfg, "eval"),
                    # the commit the evaluation ran on, also when another sweep reuses the cached run
                    git_commit=evaluation.get("git_commit") or loaded_commit())
@@ -119,6 +149,8 @@ def copy_run_files(src: Path, target: Path) -> Path:
     target.mkdir(parents=True, exist_ok=True)
     for name in ARCHIVED_FILES:
         atomic_write_bytes(target / name, (src / name).read_bytes())
+    if (src / PROVENANCE).is_file():
+        atomic_write_bytes(target / PROVENANCE, (src / PROVENANCE).read_bytes())
     return target
 
 

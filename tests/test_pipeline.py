@@ -1,6 +1,7 @@
 """The whole chain demos -> dataset -> train -> eval through the sweep CLI at smoke size: the same
 code path as the real sweep, plus kill-and-resume and a failing run."""
 import csv
+import json
 import os
 import shutil
 import signal
@@ -95,6 +96,13 @@ def test_warm_start_sweep_trains_its_stages_in_order(tmp_path, cache):
     assert stages[0].train.iterations == 4
     assert all((stage_dir(c, cache, "train") / "DONE.json").is_file() for c in stages)
     assert [r["config_hash"] for r in rows(tmp_path)] == [stage_hash(stages[-1], "eval")]
+    # the row's training time is its three stages', and stages.json names each stage with its commit
+    walls = [json.loads((stage_dir(c, cache, "train") / "DONE.json").read_text())["wall_s"] for c in stages]
+    assert float(rows(tmp_path)[0]["train_time_s"]) == pytest.approx(sum(walls), abs=0.2)
+    run = stage_dir(stages[-1], cache, "eval").name
+    provenance = json.loads((tmp_path / "out" / "episodes" / run / "stages.json").read_text())
+    assert [s["dir"] for s in provenance["train"]] == [stage_dir(c, cache, "train").name for c in reversed(stages)]
+    assert provenance["demos"]["git_commit"] == provenance["eval"]["git_commit"] == rows(tmp_path)[0]["git_commit"]
     for bad in (["-1"], ["0", "5"]):
         assert sweep(tmp_path, "--warm-start", *bad, "--dry-run").returncode == 2
 

@@ -74,6 +74,7 @@ def test_resume_after_kill_is_identical(tmp_path):
     assert torch.load(tmp_path / "resumed" / "last.pt", weights_only=False)["iteration"] == 3
     summary = run(cfg, tmp_path / "resumed")
     assert summary["iterations"] == 8
+    assert summary["total_seconds"] > summary["seconds"]  # the killed attempt's time counts too (its last.pt's)
     s, r = (torch.load(tmp_path / d / "last.pt", weights_only=False) for d in ("straight", "resumed"))
     assert_same_state(s["model"], r["model"])
     for ps, pr in zip(s["optimizer"]["state"].values(), r["optimizer"]["state"].values()):

@@ -137,7 +137,7 @@ def _episode_job(job: tuple[Path, Path, Path | None]) -> tuple[int, int, dict]:
 
 
 def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress: bool = True,
-                  workers: int | None = None) -> Path:
+                  workers: int | None = None, provenance: dict | None = None) -> Path:
     """Build (or reuse) the dataset of `cfg` from the demos in `demo_dir` into `out_dir`.
 
     Episodes are independent, so `workers` processes (default: mindmap.parallel.default_workers()) build them at
@@ -187,7 +187,8 @@ def build_dataset(cfg: ExperimentConfig, demo_dir: Path, out_dir: Path, progress
             "num_eef": spec.num_eef, "has_head": spec.has_head, "workspace": list(spec.workspace), "episodes": episodes,
             "num_samples": num_samples, "bytes_per_sample": data_bytes / max(num_samples, 1),
             "frames": frames, "wall_s": wall, "frames_per_s": frames / max(wall, 1e-9),
-            "timings_s": timings, "pca_fit_s": fit_s, "workers": workers, "external_camera": cfg.model.external_camera}
+            "timings_s": timings, "pca_fit_s": fit_s, "workers": workers, "external_camera": cfg.model.external_camera,
+            **(provenance or {})}  # e.g. the commit that built it
     (partial / "meta.json").write_text(json.dumps(meta, indent=2))
     write_manifest(partial)
     os.replace(partial, out_dir)

@@ -187,6 +187,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
     return dict(iterations=iteration, best_val_loss=best_val, best_iteration=best_iteration,
                 final_train_loss=losses["total"].item() if losses else float("nan"),
                 final_val_loss=val, seconds=seconds, it_per_s=ran / seconds if seconds > 0 else float("nan"),
+                total_seconds=elapsed_before + seconds,  # with the attempts before a resume
                 num_parameters=parameter_count(policy))
 
 

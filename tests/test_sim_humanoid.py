@@ -120,18 +120,28 @@ def test_grasp_depth_slides_the_experts_grasp_along_the_palm_normal(env):
         build_config("cube_stacking", overrides=["task.grasp_depth=0.02"])
 
 
-def test_a_closed_hand_on_the_stick_in_the_bin_is_not_a_success(env, monkeypatch):
-    """robosuite's grasp check misses part of the GR1 hands' holds: a hand commanded closed and touching the
-    stick still holds it (its success_version 2), so a stick in the bin counts only once it is let go of."""
-    env.reset(3)
-    env.set_free_pose(env.stick, env.bin_centre)
-    env.sim.forward()
-    monkeypatch.setattr(env, "is_grasping", lambda arm, obj: False)  # the missed grasp
-    monkeypatch.setattr(env, "touching", lambda arm, obj: arm == "left")
-    assert env.in_bin()
-    env._closedness = np.array([0.0, 1.0])  # (right, left): the left hand closed on the stick
-    assert env.held() and not env.success() and env.failure_reason() == "still_held"
-    env._closedness = np.array([1.0, 0.0])  # a closed hand away from the stick holds nothing
-    assert not env.held() and env.success()
-    env._closedness = np.zeros(2)
-    assert env.success() and env.failure_reason() is None
+@pytest.mark.slow
+def test_a_closed_hand_on_the_stick_in_the_bin_is_not_a_success(env):
+    """Rule 2 (its success_version 2) on the simulated hand: the expert carries the stick over the bin, the hand,
+    still closed on it (contact in MuJoCo), lowers it into the bin, and the episode is not a success yet
+    ("still_held"); once the hand has opened, the same stick in the bin is one."""
+    from mindmap.tasks import get_task
+    from mindmap.tasks.executor import execute_keypose
+    env.reset(0)
+    expert = get_task("stick_in_bin").make_expert(env)
+    while (keypose := expert.next_keypose()) is not None and expert.phase != "release":
+        execute_keypose(env, keypose, timeout=env.cfg.keypose_timeout)
+    assert expert.phase == "release", "the expert's plan ends before it lets go"
+    arm = ("right", "left").index(env.side)
+    for _ in range(3):  # the expert holds the stick above the rim; a policy that lowers it further, still closed:
+        if env.in_bin():
+            break
+        lower = env.robot_state()
+        lower.pos = lower.pos - np.array([[0.0, 0.0, 0.03] if e == arm else [0.0, 0.0, 0.0] for e in range(2)])
+        execute_keypose(env, lower, timeout=env.cfg.keypose_timeout)
+    assert env._closedness[arm] == 1.0 and env.touching(env.side, env.stick)  # a real hand, closed on the stick
+    assert env.in_bin() and env.held() and not env.success() and env.failure_reason() == "still_held"
+    execute_keypose(env, keypose, timeout=env.cfg.keypose_timeout)  # the hand opens
+    for _ in range(10):  # the stick settles
+        env.step_toward(env.robot_state())
+    assert not env.held() and env.in_bin() and env.success() and env.failure_reason() is None

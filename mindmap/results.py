@@ -11,7 +11,8 @@ from pathlib import Path
 
 from mindmap.cli import add_verbosity_arguments, apply_verbosity, entry_point
 from mindmap.errors import ConfigError
-from mindmap.report import write_outputs
+from mindmap.report import read_runs, write_outputs
+from mindmap.sweeps.definition import table_order
 from mindmap.report.verify import verify
 
 
@@ -36,15 +37,17 @@ def main(argv: list[str] | None = None) -> int:
         return verify_main(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m mindmap.results", description=__doc__.splitlines()[0])
     parser.add_argument("csv", type=Path, help="results/<sweep>/runs.csv (or `verify DIR ...`)")
-    parser.add_argument("--variants", nargs="+", help="row order (default: order of first appearance)")
-    parser.add_argument("--tasks", nargs="+", help="column order (default: order of first appearance)")
+    parser.add_argument("--variants", nargs="+", help="row order (default: the sweep definition's the directory is "
+                                                      "named after, as the sweep writes it; else first appearance)")
+    parser.add_argument("--tasks", nargs="+", help="column order (default: as for --variants)")
     add_verbosity_arguments(parser)
     args = parser.parse_args(argv)
     apply_verbosity(args)
     if not args.csv.is_file():
         raise ConfigError(f"{args.csv}: no such file; expected results/<sweep>/runs.csv")
+    variants, tasks = table_order(args.csv.parent, read_runs(args.csv))
     try:
-        table, plot = write_outputs(args.csv, args.variants, args.tasks)
+        table, plot = write_outputs(args.csv, args.variants or variants, args.tasks or tasks)
     except ValueError as err:
         raise ConfigError(str(err)) from None
     print(table.read_text(encoding="utf-8"), end="")

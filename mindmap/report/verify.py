@@ -17,6 +17,7 @@ from mindmap.report.paper import CPU_PRESET, comparison_markdown, load_sweeps
 from mindmap.report.store import read_runs, run_key
 from mindmap.report.tables import table_markdown
 from mindmap.stages.evaluate import read_episodes_csv
+from mindmap.sweeps.definition import table_order
 from mindmap.sweeps.warm_start import stage_schedule, training_stages
 from mindmap.variants import build_config
 
@@ -91,13 +92,13 @@ def check_rows(directory: Path) -> list[str]:
 
 
 def check_table(directory: Path) -> list[str]:
-    """table.md must be what `python -m mindmap.results DIR/runs.csv` writes (rows and columns in runs.csv order)."""
+    """table.md must be what the sweep writes from runs.csv (rows and columns in its definition's order)."""
     path = directory / "table.md"
     if not path.is_file():
         return [f"{directory}: no table.md"]
     rows = read_runs(directory / "runs.csv")
     text = path.read_text(encoding="utf-8")
-    fresh = table_markdown(rows, title=directory.name)
+    fresh = table_markdown(rows, *table_order(directory, rows), title=directory.name)
     return [] if fresh == text else [f"{path}: differs from what runs.csv gives (python -m mindmap.results "
                                      f"{directory / 'runs.csv'} rewrites it)"]
 

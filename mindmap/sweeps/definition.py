@@ -55,3 +55,14 @@ def plan_runs(sweep: dict, preset: str, overrides: list[str], tasks=None, varian
     seeds = seeds if seeds is not None else sweep["seeds"]
     return [build_config(task=t, variant=v, seed=s, preset=preset, overrides=overrides)
             for t in tasks for v in variants for s in seeds]
+
+
+def table_order(directory: Path, rows: list[dict]) -> tuple[list[str] | None, list[str] | None]:
+    """(variants, tasks) in the order of the sweep that `directory` is named after (results/paper: paper.json), then
+    any others in order of appearance; (None, None) for a directory no sweep definition names."""
+    try:
+        sweep = load_sweep(Path(directory).name)
+    except ConfigError:
+        return None, None
+    return (list(dict.fromkeys(sweep["variants"] + [r["variant"] for r in rows])),
+            list(dict.fromkeys(sweep["tasks"] + [r["task"] for r in rows])))

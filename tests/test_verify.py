@@ -12,10 +12,8 @@ PUBLISHED = [ROOT / "results" / "paper", ROOT / "results" / "ablations"]
 # Runs published before per-episode records were archived, to be re-evaluated from their exact configs: the only
 # problems allowed in the committed results (remove a name once its episodes are published).
 WITHOUT_EPISODES = {
-    "paper/mug_in_drawer-diffuser_actor-s0-1e486fbce96c", "paper/mug_in_drawer-mindmap-s0-1f880dff2fd7",
     "paper/mug_in_drawer-privileged_camera-s0-b5c518d9553a", "paper/mug_in_drawer-privileged_camera-s1-00a6e30c1f4f",
-    "ablations/mug_in_drawer-recon_only-s0-321766cef337", "ablations/mug_in_drawer-mindmap-s0-1f880dff2fd7",
-    "ablations/mug_in_drawer-no_vfm-s0-37cad7cfe3d1", "ablations/mug_in_drawer-feature_blending-s0-9cb31a8a2f44",
+    "ablations/mug_in_drawer-recon_only-s0-321766cef337", "ablations/mug_in_drawer-no_vfm-s0-37cad7cfe3d1", "ablations/mug_in_drawer-feature_blending-s0-9cb31a8a2f44",
 }
 
 

@@ -57,12 +57,14 @@ def plan_runs(sweep: dict, preset: str, overrides: list[str], tasks=None, varian
             for t in tasks for v in variants for s in seeds]
 
 
-def table_order(directory: Path, rows: list[dict]) -> tuple[list[str] | None, list[str] | None]:
-    """(variants, tasks) in the order of the sweep that `directory` is named after (results/paper: paper.json), then
-    any others in order of appearance; (None, None) for a directory no sweep definition names."""
-    try:
-        sweep = load_sweep(Path(directory).name)
-    except ConfigError:
-        return None, None
+def table_order(sweep: dict | str | Path, rows: list[dict]) -> tuple[list[str] | None, list[str] | None]:
+    """(variants, tasks) for a table: the sweep definition's order (given, or the one a results directory is named
+    after: results/paper -> paper.json), then any others in order of appearance; (None, None) when no sweep
+    definition has that name."""
+    if not isinstance(sweep, dict):
+        try:
+            sweep = load_sweep(Path(sweep).name)
+        except ConfigError:
+            return None, None
     return (list(dict.fromkeys(sweep["variants"] + [r["variant"] for r in rows])),
             list(dict.fromkeys(sweep["tasks"] + [r["task"] for r in rows])))

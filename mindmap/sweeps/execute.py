@@ -12,8 +12,8 @@ from mindmap.config_io import to_json
 from mindmap.data.demo_manifest import archive_manifest
 from mindmap.errors import ConfigError
 from mindmap.features.dinov2 import onnx_path
-from mindmap.report import append_run, finished_keys, write_outputs
-from mindmap.sweeps.definition import PUBLISHED_DIR, default_out_dir
+from mindmap.report import append_run, finished_keys, read_runs, write_outputs
+from mindmap.sweeps.definition import PUBLISHED_DIR, default_out_dir, table_order
 from mindmap.sweeps.reuse import check_same_configs, published_runs, reuse_published
 
 
@@ -35,7 +35,6 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args,
     if any(c.features.extractor == "dinov2_vits14" for c in configs):
         onnx_path()  # its weights come in a wheel pip does not install with the project: say so before any work
     sweep_name = sweep["name"]
-    variants, tasks = _in_order([c.variant for c in configs]), _in_order([c.task.name for c in configs])
     csv_path = out / "runs.csv"
     done = finished_keys(csv_path)
     check_same_configs(configs, done, csv_path)
@@ -63,7 +62,7 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args,
               f"success={row['success_rate']} ({elapsed / 60:.1f} min elapsed, "
               f"~{elapsed / index * (len(todo) - index) / 60:.1f} min left)")
     # the table covers the whole sweep definition, so a run restricted by --variants/--tasks does not hide earlier rows
-    write_outputs(csv_path, _in_order(sweep["variants"] + variants), _in_order(sweep["tasks"] + tasks))
+    write_outputs(csv_path, *table_order(sweep, read_runs(csv_path)))
     if failures:
         print(f"{len(failures)} run(s) failed:", file=sys.stderr)
         for row in failures:
@@ -71,7 +70,3 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args,
         return 1
     print(f"results: {csv_path}, {out / 'table.md'}")
     return 0
-
-
-def _in_order(items: list[str]) -> list[str]:
-    return list(dict.fromkeys(items))  # first appearance order, each once

@@ -1,7 +1,7 @@
 """Does robosuite's grasp check see the humanoid expert's grasp? success() is "in the target and not held()",
 and evaluation stops at the first success, so a grasp held() misses counts a drill or stick that is still in
 the hand as delivered. Per task.grasp_depth and evaluation seed: the grasping hand, control steps with the grasp
-check True (the whole of held() before config.SUCCESS_VERSIONS 2), with held() True (since 2: the grasp check
+check True (the whole of held() before success_version 2), with held() True (since 2: the grasp check
 or a hand commanded closed and touching the object) and with that hand touching the object (any hand geom), the
 first step at which success() is True with the expert's phase then, and success at the end of the expert's plan.
 

@@ -215,7 +215,7 @@ def test_a_run_started_twice_trains_and_evaluates_once(tmp_path, monkeypatch, st
         time.sleep(0.3)
         if stage == "train":
             (Path(args[3]) / "best.pt").touch()  # train(cfg, train_set, val_set, out_dir, ...) leaves a checkpoint
-        return [] if stage == "eval" else {}
+        return [] if stage == "eval" else {"total_seconds": 0.3}  # what train() returns that the stage reads
 
     cfg = build_config("cube_stacking", preset="smoke")
     if stage == "train":

@@ -54,3 +54,13 @@ def test_the_front_page_is_short_and_the_repo_has_no_lab_notebook():
     outside = re.compile(r"PLATFORM\.md|REFERENCE\.md|\.\./shared/")
     assert [str(f.relative_to(ROOT)) for f in files if f.suffix in (".py", ".md", ".txt", ".sh")
             and f.name != "test_docs.py" and outside.search(f.read_text(errors="ignore"))] == []
+
+
+def test_every_script_and_module_path_the_repo_names_exists():
+    """Every path of a tool, module or study script that the docs, the COMMAND.txt files or the code name is a file
+    that is there (scripts move; their mentions must follow)."""
+    named = re.compile(r"(?:tools|mindmap|experiments/studies/\w+)/[\w/]*\w\.py")
+    missing = {f"{f.relative_to(ROOT)} -> {path}" for f in tracked_files() if f.suffix in (".py", ".md", ".txt", ".sh")
+               if f.name != "test_docs.py"
+               for path in named.findall(f.read_text(errors="ignore")) if not (ROOT / path).exists()}
+    assert sorted(missing) == []

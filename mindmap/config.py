@@ -162,8 +162,10 @@ class DiffusionConfig:
     train_steps: int = 100            # diffusion timesteps T of training
     inference_steps: int = 100        # denoising steps per decision at evaluation
     sampler: Literal["ddpm", "ddim"] = "ddpm"  # evaluation only: ddpm (stochastic) or ddim (deterministic)
-    position_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "scaled_linear"  # noise betas: position
-    rotation_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "squaredcos_cap_v2"  # and rotation
+    # noise (beta) schedule of the position
+    position_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "scaled_linear"
+    # noise (beta) schedule of the rotation
+    rotation_schedule: Literal["scaled_linear", "linear", "squaredcos_cap_v2"] = "squaredcos_cap_v2"
 
     SECTION: ClassVar[str] = "diffusion"
     RANGES: ClassVar[dict] = {"train_steps": count(1), "inference_steps": count(1)}
@@ -203,7 +205,7 @@ class TrainConfig:
 class EvalConfig:
     """Closed-loop evaluation in the simulator (the eval stage)."""
     episodes: int = 100               # episodes per run (their seeds: EvalConfig.seeds())
-    seed_offset: int = 1_000_000      # test seeds start here, dev seeds DEV_SEED_SHIFT above: both above every demo seed
+    seed_offset: int = 1_000_000      # test seeds start here, dev seeds DEV_SEED_SHIFT above (all above demo seeds)
     # test: the published episodes, evaluated once per row; dev: other episodes, for choosing protocols and methods
     split: Literal["test", "dev"] = "test"
     integrate_every: int = 1          # integrate the ego frame every k control steps (match record_every)

@@ -180,7 +180,8 @@ LEGEND = ("Ours: mean success over seeds ± sample std over seeds [95 % Wilson i
 
 def comparison_markdown(loaded: dict) -> str:
     """Both tables, the sources they were read from, and the legend."""
-    sources = [f"- {sweep}: {Path(*path.parts[-3:])}" + ("" if rows else " (not found or empty)")  # as run from the repo
+    # the last three parts of each path (results/paper/runs.csv), as when run from the repository's root
+    sources = [f"- {sweep}: {Path(*path.parts[-3:])}" + ("" if rows else " (not found or empty)")
                for sweep, (path, rows) in loaded.items()]
     parts = ["# mindmap: our results beside the published ones", "", LEGEND, "", "Sources:", *sources, ""]
     for table in TABLES:

@@ -37,8 +37,8 @@ def run_row(task: str, variant: str, seed: int, *, split: str = "test", episodes
     rate = successes / episodes if episodes and successes is not None else None
     if error is not None and not isinstance(error, str):
         error = f"{type(error).__name__}: {error}"
-    return {"task": task, "variant": variant, "seed": seed, "split": split, "episodes": episodes, "successes": successes,
-            "success_rate": rate, "train_time_s": train_time_s, "eval_time_s": eval_time_s,
+    return {"task": task, "variant": variant, "seed": seed, "split": split, "episodes": episodes,
+            "successes": successes, "success_rate": rate, "train_time_s": train_time_s, "eval_time_s": eval_time_s,
             "config_hash": config_hash, "git_commit": git_commit,
             "status": "failed" if error is not None else "ok", "error": error or ""}
 

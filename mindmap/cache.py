@@ -91,9 +91,15 @@ def stage_hash(cfg: ExperimentConfig, stage: str, length: int = 12, task_version
     return hashlib.sha256(f"{stage}:{blob}".encode()).hexdigest()[:length]
 
 
+def run_dir_name(task: str, variant: str, seed: int, config_hash: str) -> str:
+    """A run's train or eval directory name; under results/<sweep>/episodes/ the eval one, from its runs.csv row."""
+    return f"{task}-{variant}-s{seed}-{config_hash}"
+
+
 def stage_dir(cfg: ExperimentConfig, root: Path, stage: str) -> Path:
-    name = cfg.task.name if stage in ("demos", "dataset") else f"{cfg.task.name}-{cfg.variant}-s{cfg.seed}"
-    return Path(root) / stage / f"{name}-{stage_hash(cfg, stage)}"
+    if stage in ("demos", "dataset"):
+        return Path(root) / stage / f"{cfg.task.name}-{stage_hash(cfg, stage)}"
+    return Path(root) / stage / run_dir_name(cfg.task.name, cfg.variant, cfg.seed, stage_hash(cfg, stage))
 
 
 def stage_lock(out: Path):

@@ -111,8 +111,9 @@ def training_chain(cfg: ExperimentConfig, root: Path) -> list[tuple[Path, dict]]
     return chain
 
 
-def provenance(cfg: ExperimentConfig, root: Path) -> dict:
-    """Each stage of a finished run: its directory, the commit it ran on and its wall time (stages.json)."""
+def provenance(cfg: ExperimentConfig, root: Path, evaluation: dict) -> dict:
+    """Each stage of a finished run: its directory, the commit it ran on and its wall time (stages.json);
+    `evaluation` is its eval stage's DONE marker."""
     def entry(directory: Path, done: dict) -> dict:
         return {"dir": directory.name, "git_commit": done.get("git_commit", "unknown"), "wall_s": done.get("wall_s")}
     dataset = stage_dir(cfg, root, "dataset")
@@ -121,13 +122,13 @@ def provenance(cfg: ExperimentConfig, root: Path) -> dict:
     return {"demos": entry(demos, read_done(demos)) if (demos / DONE).is_file() else None,
             "dataset": entry(dataset, meta) if meta else None,
             "train": [entry(d, done) for d, done in training_chain(cfg, root)],
-            "eval": entry(stage_dir(cfg, root, "eval"), read_done(stage_dir(cfg, root, "eval")))}
+            "eval": entry(stage_dir(cfg, root, "eval"), evaluation)}
 
 
 def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict:
     """All four stages of one run; returns its runs.csv row (train_time_s: summed over its training stages)."""
     evaluation = eval_stage(cfg, root, progress)
-    stages = provenance(cfg, root)
+    stages = provenance(cfg, root, evaluation)
     write_json(stage_dir(cfg, root, "eval") / PROVENANCE, stages)
     train_time = sum(stage["wall_s"] or 0.0 for stage in stages["train"])
     return run_row(cfg.task.name, cfg.variant, cfg.seed, split=cfg.eval.split, episodes=evaluation["episodes"],

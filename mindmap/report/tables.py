@@ -1,7 +1,7 @@
 """The paper-style table: runs.csv rows aggregated per (variant, task) cell, written as markdown (table.md).
 
-Cells show the mean over training seeds of each seed's success rate, the seeds' spread and the pooled episodes'
-Wilson interval; tables show percent.
+Cells show the mean over training seeds of each seed's success rate, the seeds' spread, the pooled episodes' Wilson
+interval and the interval with the seeds as the units (a hierarchical bootstrap); tables show percent.
 """
 from __future__ import annotations
 
@@ -148,8 +148,9 @@ def format_cell(cell: Cell, note: str = "") -> str:
     if cell.wilson is not None:  # an average over tasks with unequal episode counts has none
         lo, hi = cell.wilson
         text += f" [{percent(lo)}-{percent(hi)}]"
-    if cell.seed_interval is not None:
-        lo, hi = cell.seed_interval
+    seeds = cell.seed_interval  # a 10,000-draw bootstrap: once per cell
+    if seeds is not None:
+        lo, hi = seeds
         text += f" {{{percent(lo)}-{percent(hi)}}}"
     return text + note
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from mindmap.cache import stage_dir, stage_hash
+from mindmap.cache import run_dir_name, stage_hash
 from mindmap.config_io import load_config, to_dict
 from mindmap.errors import ConfigError
 from mindmap.registry import RegistryError
@@ -24,11 +24,6 @@ from mindmap.variants import build_config
 PROTOCOL_SEEDS = (0, 1, 2)
 PROTOCOL_PRESET = "cpu"
 COMPARISON = "paper_comparison.md"  # beside the published sweeps' directories
-
-
-def run_name(row: dict) -> str:
-    """The run's directory name under <results>/episodes/, as the eval stage names it."""
-    return f"{row['task']}-{row['variant']}-s{row['seed']}-{row['config_hash']}"
 
 
 def protocol_config(row: dict):
@@ -51,7 +46,7 @@ def check_rows(directory: Path) -> list[str]:
     if len(set(keys)) != len(keys):
         problems.append(f"{directory}/runs.csv: a run appears twice")
     for row in rows:
-        name = run_name(row)
+        name = run_dir_name(row["task"], row["variant"], row["seed"], row["config_hash"])
         where = f"{directory.name}/{name}"
         if row["status"] != "ok":
             problems.append(f"{where}: status {row['status']} ({row['error'][:80]})")
@@ -61,12 +56,13 @@ def check_rows(directory: Path) -> list[str]:
         if row["seed"] not in PROTOCOL_SEEDS:
             problems.append(f"{where}: seed {row['seed']}, the protocol's are {PROTOCOL_SEEDS}")
         try:
-            expected = stage_hash(protocol_config(row), "eval")
+            protocol = protocol_config(row)
         except (ConfigError, RegistryError) as err:
             problems.append(f"{where}: no protocol config ({err})")
-            expected = None
-        if expected is not None and expected != row["config_hash"]:
-            problems.append(f"{where}: config_hash {row['config_hash']}, the protocol builds {expected}")
+            protocol = None
+        if protocol is not None and stage_hash(protocol, "eval") != row["config_hash"]:
+            problems.append(f"{where}: config_hash {row['config_hash']}, the protocol builds "
+                            f"{stage_hash(protocol, 'eval')}")
         run_dir = directory / "episodes" / name
         if not (run_dir / "episodes.csv").is_file():
             problems.append(f"{where}: no episodes (episodes/{name}/episodes.csv)")
@@ -77,13 +73,15 @@ def check_rows(directory: Path) -> list[str]:
             problems.append(f"{where}: runs.csv says {row['successes']}/{row['episodes']}, its episodes "
                             f"{successes}/{len(episodes)}")
         cfg = load_config(run_dir)
-        if stage_hash(cfg, "eval") != row["config_hash"]:
-            problems.append(f"{where}: its config.json hashes to {stage_hash(cfg, 'eval')}, not {row['config_hash']}")
-        if stage_dir(cfg, Path("runs"), "eval").name != name:
-            problems.append(f"{where}: its config.json is of another run ({stage_dir(cfg, Path('runs'), 'eval').name})")
-        wanted = list(range(1_000_000, 1_000_000 + cfg.eval.episodes))
+        made = stage_hash(cfg, "eval")
+        if made != row["config_hash"]:
+            problems.append(f"{where}: its config.json hashes to {made}, not {row['config_hash']}")
+        elif run_dir_name(cfg.task.name, cfg.variant, cfg.seed, made) != name:
+            problems.append(f"{where}: its config.json is of another run "
+                            f"({run_dir_name(cfg.task.name, cfg.variant, cfg.seed, made)})")
+        wanted = (protocol or cfg).eval.seeds()  # the protocol's test episodes
         if [e.seed for e in episodes] != wanted or cfg.eval.seeds() != wanted:
-            problems.append(f"{where}: episode seeds are not the test seeds 1,000,000 + 0..{cfg.eval.episodes - 1}")
+            problems.append(f"{where}: its episodes are not the test episodes, seeds {wanted[0]}-{wanted[-1]}")
         cells.setdefault((row["task"], row["variant"]), []).append((row["seed"], _without_seed(cfg)))
     for (task, variant), runs in cells.items():
         if any(data != runs[0][1] for _, data in runs[1:]):

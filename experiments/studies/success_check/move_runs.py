@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from mindmap import report
+from mindmap.cache import run_dir_name
 
 
 def move_runs(src: Path, dst: Path, tasks: list[str], variants: list[str] | None = None) -> list[dict]:
@@ -24,7 +25,7 @@ def move_runs(src: Path, dst: Path, tasks: list[str], variants: list[str] | None
         return []
     for row in moving:
         report.append_run(dst / "runs.csv", row)
-        name = f"{row['task']}-{row['variant']}-s{row['seed']}-{row['config_hash']}"  # pipeline.stage_dir's name
+        name = run_dir_name(row["task"], row["variant"], row["seed"], row["config_hash"])
         if (src / "episodes" / name).is_dir():
             (dst / "episodes").mkdir(parents=True, exist_ok=True)
             os.replace(src / "episodes" / name, dst / "episodes" / name)

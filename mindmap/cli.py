@@ -34,6 +34,23 @@ def add_config_arguments(parser: argparse.ArgumentParser, default_preset: str = 
     add_verbosity_arguments(parser)
 
 
+def add_runtime_arguments(parser: argparse.ArgumentParser, training: bool, evaluation: bool) -> None:
+    """--device (and --precision, --nproc-per-node, --eval-workers where they apply): runtime.* overrides, checked
+    by the config like any --set."""
+    def runtime(field: str):
+        return lambda value: f"runtime.{field}={value}"
+    parser.add_argument("--device", dest="overrides", action="append", type=runtime("device"), metavar="DEVICE",
+                        help="auto (CUDA when available, the default) | cpu | cuda | cuda:N")
+    parser.add_argument("--precision", dest="overrides", action="append", type=runtime("precision"),
+                        metavar="fp32|bf16", help="bf16: autocast of the policy and the VFM (default fp32)")
+    if training:
+        parser.add_argument("--nproc-per-node", dest="overrides", action="append", type=runtime("nproc_per_node"),
+                            metavar="N", help="train with N processes (DistributedDataParallel, via torchrun)")
+    if evaluation:
+        parser.add_argument("--eval-workers", dest="overrides", action="append", type=runtime("eval_workers"),
+                            metavar="W", help="W simulator processes per evaluation, their decisions batched")
+
+
 def add_warm_start_argument(parser: argparse.ArgumentParser, what: str) -> None:
     defaults = [f"--preset {p}: {' '.join(map(str, its))}" for p, its in WARM_START_ITERATIONS.items()]
     defaults += [f"{p} {t}: {' '.join(map(str, its))}" for (p, t), its in TASK_WARM_START_ITERATIONS.items()]

@@ -4,6 +4,7 @@ Units: metres, seconds, radians unless a field name says otherwise.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
@@ -226,6 +227,27 @@ class EvalConfig:
 
 
 @dataclass(frozen=True)
+class RuntimeConfig:
+    """Where and how a run computes, not what it computes: in no stage hash, recorded in config.json, DONE.json
+    and the runs.csv row. On CPU at fp32 with one process the numbers are bit-identical to a run without it."""
+    device: str = "auto"              # auto (CUDA when available) | cpu | cuda | cuda:N; the TSDF stays on the CPU
+    precision: Literal["fp32", "bf16"] = "fp32"  # bf16: autocast of the policy and the VFM (for CUDA; slower on CPU)
+    nproc_per_node: int = 1           # training processes (DistributedDataParallel); a sweep launches torchrun
+    eval_workers: int = 1             # simulator processes per evaluation, their decisions batched
+
+    SECTION: ClassVar[str] = "runtime"
+    RANGES: ClassVar[dict] = {"nproc_per_node": count(1), "eval_workers": count(1)}
+
+    def __post_init__(self):
+        check_ranges(self)
+        if not DEVICE_PATTERN.fullmatch(self.device):
+            raise ConfigError(f"runtime.device={self.device!r}: expected auto, cpu, cuda or cuda:N")
+
+
+DEVICE_PATTERN = re.compile(r"auto|cpu|cuda(:\d+)?")
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     """One run: a section per stage plus the run's name (task, variant, seed)."""
     task: TaskConfig = field(default_factory=TaskConfig)
@@ -235,6 +257,7 @@ class ExperimentConfig:
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
     seed: int = 0                     # training seed (weights, batches, diffusion noise)
     variant: str = "mindmap"          # the registered variant that built this config (mindmap/variants.py)
     preset: str = "paper"             # the registered preset it started from: paper, cpu, smoke
@@ -249,4 +272,4 @@ class ExperimentConfig:
                               f"{last_demo_seed + 1}), so no episode is evaluated that a demo was made from")
 
 
-SECTIONS = ("task", "reconstruction", "features", "model", "diffusion", "train", "eval")
+SECTIONS = ("task", "reconstruction", "features", "model", "diffusion", "train", "eval", "runtime")

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from mindmap import pipeline
-from mindmap.cli import add_config_arguments, entry_point, load_imports
+from mindmap.cli import add_config_arguments, add_runtime_arguments, entry_point, load_imports
 from mindmap.data.dataset import load_meta
 from mindmap.stages.dataset import build_dataset
 from mindmap.variants import build_config
@@ -30,6 +30,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, help="dataset directory (default: under --cache)")
     parser.add_argument("--cache", type=Path, default=Path("runs"))
     add_config_arguments(parser)
+    add_runtime_arguments(parser, training=False, evaluation=False)
     args = parser.parse_args(argv)
     load_imports(args)
     cfg = build_config(task=args.task, variant=args.variant, preset=args.preset, overrides=args.overrides)

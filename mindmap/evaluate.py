@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from mindmap.cli import add_config_arguments, entry_point, load_imports
+from mindmap.cli import add_config_arguments, add_runtime_arguments, entry_point, load_imports
 from mindmap.errors import ConfigError
 from mindmap.stages.evaluate import checkpoint_config, evaluate, failure_counts
 from mindmap.variants import build_config
@@ -28,6 +28,7 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, help="episodes (default eval.episodes)")
     parser.add_argument("--out", type=Path, help="per-episode CSV to write")
     add_config_arguments(parser)
+    add_runtime_arguments(parser, training=False, evaluation=True)
     args = parser.parse_args(argv)
     load_imports(args)
     overrides = list(args.overrides) + ([f"eval.episodes={args.episodes}"] if args.episodes is not None else [])

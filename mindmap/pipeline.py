@@ -2,6 +2,7 @@
 resume after a kill picks up at the first unfinished stage."""
 from __future__ import annotations
 
+import contextlib
 import shutil
 import time
 from functools import lru_cache
@@ -13,13 +14,13 @@ from mindmap.cache import DONE, read_done, stage_dir, stage_hash, stage_lock, wr
 from mindmap.checksums import write_manifest
 from mindmap.config import ExperimentConfig
 from mindmap.config_io import from_json, load_config, save_config
-from mindmap.data.dataset import KeyposeDataset, load_meta
-from mindmap.data.sample import PolicyShape
+from mindmap.data.dataset import load_meta
+from mindmap.distributed import current_world
 from mindmap.report.store import git_commit, run_row
 from mindmap.stages.dataset import build_dataset
 from mindmap.stages.demos import damaged_demos, generate_demos
 from mindmap.stages.evaluate import evaluate, failure_counts
-from mindmap.stages.train import train
+from mindmap.stages.train import launch, train_on
 
 
 def demos_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:
@@ -52,18 +53,26 @@ def dataset_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> P
 
 
 def train_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> Path:
-    """Train (resuming from last.pt if a previous attempt was killed); returns the checkpoint dir."""
+    """Train (resuming from last.pt if a previous attempt was killed); returns the checkpoint dir.
+
+    With runtime.nproc_per_node > 1 the training runs under torchrun (mindmap.stages.train.launch). Inside a
+    torchrun job (`torchrun -m mindmap.train`) every rank calls this: rank 0 holds the stage lock and writes DONE,
+    the others wait on the dataset's lock for the dataset one of them builds and then train beside it."""
     out = stage_dir(cfg, root, "train")
-    with stage_lock(out):
+    world = current_world()
+    with stage_lock(out) if world.is_main else contextlib.nullcontext():
         if (out / DONE).is_file():  # trained before, or by another process while this one waited
             return out
         data_dir = dataset_stage(cfg, root, progress)
         out.mkdir(parents=True, exist_ok=True)
-        if (data_dir / "pca.npz").is_file():  # the checkpoint carries its feature reduction with it
+        if world.is_main and (data_dir / "pca.npz").is_file():  # the checkpoint carries its feature reduction
             shutil.copyfile(data_dir / "pca.npz", out / "pca.npz")
-        summary = train(cfg, KeyposeDataset(data_dir, "train", cfg.train.val_fraction),
-                        KeyposeDataset(data_dir, "val", cfg.train.val_fraction), out,
-                        PolicyShape.from_meta(load_meta(data_dir)))
+        if world.size == 1 and cfg.runtime.nproc_per_node > 1:
+            summary = launch(cfg, data_dir, out)
+        else:
+            summary = train_on(cfg, data_dir, out, progress)
+        if not world.is_main:
+            return out
         if not (out / "best.pt").is_file():  # never a finished-looking stage without its checkpoint
             raise RuntimeError(f"{out}: training ended without writing best.pt ({summary})")
         # wall_s: the training's own time, summed over a killed attempt and its resume

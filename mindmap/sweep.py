@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from mindmap.cache import stage_hash
-from mindmap.cli import add_config_arguments, add_warm_start_argument, entry_point, load_imports
+from mindmap.cli import add_config_arguments, add_runtime_arguments, add_warm_start_argument, entry_point, load_imports
 from mindmap.config_io import to_json
 from mindmap.errors import ConfigError
 from mindmap.sweeps.definition import load_sweep, plan_runs
@@ -31,6 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweep", help="sweep name in experiments/ (ablations, paper) or a path to a sweep .json")
     add_config_arguments(parser)
+    add_runtime_arguments(parser, training=True, evaluation=True)
     parser.add_argument("--tasks", nargs="+", help="restrict to these tasks (default: the sweep's)")
     parser.add_argument("--variants", nargs="+", help="restrict to these variants (default: the sweep's)")
     parser.add_argument("--seeds", nargs="+", type=int, help="seeds to run (default: the sweep's, 0 1 2)")

@@ -32,7 +32,7 @@ def dino(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         cache = tmp_path_factory.mktemp("cache")
         mp.setenv("MINDMAP_CACHE", str(cache))
-        mp.setattr(dinov2, "_MODEL", None)
+        mp.setattr(dinov2, "_MODELS", {})
         extractor = make_extractor(FeaturesConfig(extractor="dinov2_vits14", input_size=56, batch_size=2))
         assert (cache / "dinov2_vits14.pt").is_file()
         yield extractor

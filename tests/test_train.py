@@ -1,5 +1,6 @@
 """train(): determinism, exact resume after a kill, optimiser setup, checkpoints, CLI errors."""
 import csv
+from dataclasses import replace
 
 import pytest
 import torch
@@ -117,7 +118,8 @@ def test_checkpoints_and_load_policy(tmp_path, capsys):
     assert {p.name for p in tmp_path.iterdir()} == {"best.pt", "last.pt", "config.json", "log.csv"}
     assert summary["iterations"] == 4 and summary["num_parameters"] > 0
     policy, loaded = load_policy(tmp_path)
-    assert loaded == cfg and not policy.training
+    assert replace(loaded, runtime=cfg.runtime) == cfg and not policy.training
+    assert (loaded.runtime.device, loaded.runtime.nproc_per_node) == ("cpu", 1)  # as it ran
     batch = torch.utils.data.default_collate([datasets()[1][i] for i in range(2)])
     out = policy.sample(batch, torch.Generator().manual_seed(0))
     assert out["pos"].shape == (2, 1, 3) and torch.isfinite(out["pos"]).all()

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from mindmap.config import ConfigError, ExperimentConfig, FeaturesConfig
+from mindmap.device import prepare
 from mindmap.features import FeatureExtractor, feature_pixel_centres, make_extractor
 from mindmap.features.pca import PCA
 from mindmap.policy.geometry import quat_to_rot6d
@@ -96,7 +97,8 @@ class TokenBuilder:
     def __init__(self, cfg: ExperimentConfig, spec: TaskSpec, pca: PCA | None = None,
                  extractor: FeatureExtractor | None = None):
         self.cfg, self.spec, self.pca = cfg, spec, pca
-        self.extractor = extractor or make_extractor(cfg.features)  # pass one to share a loaded model
+        # pass one to share a loaded model; else it runs on runtime.device (the PCA and the map stay on the host)
+        self.extractor = extractor or make_extractor(cfg.features, prepare(cfg.runtime), cfg.runtime.precision)
         scale = cfg.model.external_grid_scale
         if scale < 1:
             raise ConfigError(f"model.external_grid_scale={scale}: must be an integer >= 1")

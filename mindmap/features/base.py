@@ -9,24 +9,27 @@ import torch
 import torch.nn.functional as F
 
 from mindmap.config import FeaturesConfig
+from mindmap.device import autocast
 from mindmap.images import check_rgb
 from mindmap.registry import EXTRACTORS
 
+CPU = torch.device("cpu")
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
-def to_input_tensor(rgb: np.ndarray, size: int, normalize: bool) -> torch.Tensor:
-    """uint8 (B, H, W, 3) -> float32 (B, 3, size, size) in [0, 1] (ImageNet-normalised if asked).
+def to_input_tensor(rgb: np.ndarray, size: int, normalize: bool, device: torch.device = CPU) -> torch.Tensor:
+    """uint8 (B, H, W, 3) -> float32 (B, 3, size, size) in [0, 1] (ImageNet-normalised if asked) on `device`.
 
-    Antialiased bilinear resize so downscaling a large frame does not alias fine texture.
+    Antialiased bilinear resize so downscaling a large frame does not alias fine texture. The uint8 frames are
+    what crosses to the device (a quarter of the float bytes).
     """
-    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float().div_(255.0)
+    x = torch.from_numpy(np.ascontiguousarray(rgb)).to(device).permute(0, 3, 1, 2).float().div_(255.0)
     if x.shape[-2:] != (size, size):
         x = F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False, antialias=True)
     if normalize:
-        mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
-        std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+        mean = torch.tensor(IMAGENET_MEAN, device=device).view(1, 3, 1, 1)
+        std = torch.tensor(IMAGENET_STD, device=device).view(1, 3, 1, 1)
         x = (x - mean) / std
     return x
 
@@ -40,16 +43,20 @@ def feature_pixel_centres(h: int, w: int, height: int, width: int) -> np.ndarray
 
 class FeatureExtractor:
     """Base class. Subclasses set `stride` (input pixels per feature pixel) and `dim` (C)
-    and implement `_forward(x uint8 (b, H, W, 3)) -> float32 tensor (b, h, w, C)`."""
+    and implement `_forward(x uint8 (b, H, W, 3)) -> tensor (b, h, w, C) on self.device`.
+
+    The model runs on `device` (runtime.device), under bf16 autocast when precision is bf16; features come back
+    to the host as float32 numpy, once per chunk."""
 
     name: str = "base"
     stride: int = 1
     dim: int = 0
 
-    def __init__(self, cfg: FeaturesConfig):
+    def __init__(self, cfg: FeaturesConfig, device: torch.device = CPU, precision: str = "fp32"):
         self._check_input_size(cfg.input_size)
         if cfg.batch_size < 1:
             raise ValueError(f"batch_size={cfg.batch_size}: must be >= 1")
+        self.device, self.precision = torch.device(device), precision
         self.cfg = cfg
         self.input_size = cfg.input_size
         self.batch_size = cfg.batch_size
@@ -77,10 +84,10 @@ class FeatureExtractor:
         check_rgb(rgb, batched=True)
         h, w = self.grid
         out = np.empty((rgb.shape[0], h, w, self.dim), dtype=np.float32)
-        with torch.inference_mode():
+        with torch.inference_mode(), autocast(self.device, self.precision):
             for start in range(0, rgb.shape[0], self.batch_size):
                 chunk = rgb[start:start + self.batch_size]
-                out[start:start + len(chunk)] = self._forward(chunk).numpy()
+                out[start:start + len(chunk)] = self._forward(chunk).float().cpu().numpy()
         return out
 
     __call__ = extract
@@ -89,6 +96,6 @@ class FeatureExtractor:
         raise NotImplementedError
 
 
-def make_extractor(cfg: FeaturesConfig) -> FeatureExtractor:
-    """Build the extractor named by `cfg.extractor` (RegistryError lists the known names)."""
-    return EXTRACTORS.get(cfg.extractor)(cfg)
+def make_extractor(cfg: FeaturesConfig, device: torch.device = CPU, precision: str = "fp32") -> FeatureExtractor:
+    """Build the extractor named by `cfg.extractor` (RegistryError lists the known names) on `device`."""
+    return EXTRACTORS.get(cfg.extractor)(cfg, device, precision)

@@ -179,17 +179,16 @@ def load_state_dict() -> dict[str, torch.Tensor]:
     return sd
 
 
-_MODEL: ViTS14 | None = None
+_MODELS: dict[torch.device, ViTS14] = {}
 
 
-def load_model() -> ViTS14:
-    """The frozen, eval-mode backbone; built once per process and shared by all extractors."""
-    global _MODEL
-    if _MODEL is None:
+def load_model(device: torch.device = torch.device("cpu")) -> ViTS14:
+    """The frozen, eval-mode backbone on `device`; built once per process and device, shared by all extractors."""
+    if device not in _MODELS:
         model = ViTS14()
         model.load_state_dict(load_state_dict())
-        _MODEL = model.eval().requires_grad_(False)
-    return _MODEL
+        _MODELS[device] = model.eval().requires_grad_(False).to(device)
+    return _MODELS[device]
 
 
 @EXTRACTORS.register("dinov2_vits14")
@@ -200,9 +199,9 @@ class ImgFocusViTS14Extractor(FeatureExtractor):
 
     name, stride, dim = "dinov2_vits14", PATCH, DIM
 
-    def __init__(self, cfg: FeaturesConfig):
-        super().__init__(cfg)
-        self.model = load_model()
+    def __init__(self, cfg: FeaturesConfig, device: torch.device = torch.device("cpu"), precision: str = "fp32"):
+        super().__init__(cfg, device, precision)
+        self.model = load_model(self.device)
 
     def _forward(self, rgb: np.ndarray) -> torch.Tensor:
-        return self.model(to_input_tensor(rgb, self.input_size, normalize=True))
+        return self.model(to_input_tensor(rgb, self.input_size, normalize=True, device=self.device))

@@ -51,8 +51,8 @@ class RadioExtractor(FeatureExtractor):
 
     name, stride, dim = "radio", 16, 768
 
-    def __init__(self, cfg: FeaturesConfig):
-        super().__init__(cfg)
+    def __init__(self, cfg: FeaturesConfig, device: torch.device = torch.device("cpu"), precision: str = "fp32"):
+        super().__init__(cfg, device, precision)
         if not online():
             raise RuntimeError(f"features.extractor=radio loads AM-RADIO from torch.hub ({HUB_REPO}) "
                                f"and needs internet, which this machine does not have. Use {ALTERNATIVES}.")
@@ -63,13 +63,13 @@ class RadioExtractor(FeatureExtractor):
         except Exception as err:  # hub/HTTP/import errors: same advice as offline
             raise RuntimeError(f"loading AM-RADIO {version} from torch.hub failed ({err}). "
                                f"Use {ALTERNATIVES}.") from err
-        self.model = model.eval().requires_grad_(False)
+        self.model = model.eval().requires_grad_(False).to(self.device)
         with torch.inference_mode():  # C depends on the version: measure it once
-            _, spatial = self.model(torch.zeros(1, 3, self.input_size, self.input_size))
+            _, spatial = self.model(torch.zeros(1, 3, self.input_size, self.input_size, device=self.device))
         self.dim = int(spatial.shape[-1])
 
     def _forward(self, rgb: np.ndarray) -> torch.Tensor:
-        x = to_input_tensor(rgb, self.input_size, normalize=False)
+        x = to_input_tensor(rgb, self.input_size, normalize=False, device=self.device)
         _, spatial = self.model(x)  # (b, h*w, C) row-major patch tokens
         h, w = self.grid
         return spatial.float().reshape(len(x), h, w, -1)

@@ -24,5 +24,5 @@ class RGBExtractor(FeatureExtractor):
     name, stride, dim = "rgb", 14, 3
 
     def _forward(self, rgb: np.ndarray) -> torch.Tensor:
-        x = to_input_tensor(rgb, self.input_size, normalize=False)
+        x = to_input_tensor(rgb, self.input_size, normalize=False, device=self.device)
         return F.avg_pool2d(x, self.stride).permute(0, 2, 3, 1).contiguous()

@@ -30,7 +30,7 @@ from mindmap.data.sample import TOKEN_STREAMS
 from mindmap.policy.attention import AttentionLayer
 from mindmap.policy.fps import farthest_point_sample
 from mindmap.policy.geometry import matrix_to_quat, matrix_to_rot6d, rot6d_to_matrix
-from mindmap.policy.schedules import NoiseSchedule, inference_timesteps
+from mindmap.policy.schedules import NoiseSchedule, inference_timesteps, randn
 
 POSITION_WEIGHT, ROTATION_WEIGHT = 30.0, 10.0  # loss weights of 3D Diffuser Actor / mindmap
 
@@ -48,7 +48,7 @@ def mlp(dim_in: int, dim_hidden: int, dim_out: int) -> nn.Sequential:
 def timestep_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
     """Sinusoidal embedding of integer timesteps t (B,) -> (B, dim)."""
     half = dim // 2
-    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, dtype=torch.float32) / max(half, 1))
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, dtype=torch.float32, device=t.device) / max(half, 1))
     angles = t.float()[:, None] * freqs[None]
     return F.pad(torch.cat([angles.sin(), angles.cos()], dim=-1), (0, dim - 2 * half))
 
@@ -181,15 +181,25 @@ class Policy(nn.Module):
         return self.model.encode(context, history)
 
     # -------------------------------------------------------------- training
-    def compute_loss(self, batch: dict, generator: torch.Generator | None = None) -> dict:
-        """Scalar losses: total = 30 L1(pos noise) + 10 L1(rot noise) + BCE(closedness) + MSE(head yaw)."""
+    def draw_training_noise(self, batch_size: int, generator: torch.Generator | None = None) -> dict:
+        """Timesteps t (B,), position noise (B,E,3) and rotation noise (B,E,6) of a training batch, on the CPU.
+        Drawn for the global batch, so every DDP rank takes its rows of the noise one process would draw."""
+        B, E = batch_size, self.num_eef
+        t = torch.randint(0, self.diffusion_cfg.train_steps, (B,), generator=generator)
+        return dict(t=t, pos=torch.randn((B, E, 3), generator=generator), rot=torch.randn((B, E, 6), generator=generator))
+
+    def forward(self, batch: dict, noise: dict) -> dict:
+        """The training losses (forward is what DistributedDataParallel wraps)."""
+        return self.compute_loss(batch, noise=noise)
+
+    def compute_loss(self, batch: dict, generator: torch.Generator | None = None, noise: dict | None = None) -> dict:
+        """Scalar losses: total = 30 L1(pos noise) + 10 L1(rot noise) + BCE(closedness) + MSE(head yaw).
+        noise: draw_training_noise's rows for this batch, else drawn here from `generator`."""
         x0_pos = self.normalise(batch["target_pos"].float())
         x0_rot = batch["target_rot6d"].float()
-        B = x0_pos.shape[0]
         dev = x0_pos.device
-        t = torch.randint(0, self.diffusion_cfg.train_steps, (B,), generator=generator).to(dev)
-        noise_pos = torch.randn(x0_pos.shape, generator=generator).to(dev)
-        noise_rot = torch.randn(x0_rot.shape, generator=generator).to(dev)
+        noise = noise or self.draw_training_noise(x0_pos.shape[0], generator)
+        t, noise_pos, noise_rot = noise["t"].to(dev), noise["pos"].to(dev), noise["rot"].to(dev)
         pred = self.model.denoise(self.encode(batch), self.position_schedule.add_noise(x0_pos, noise_pos, t),
                                   self.rotation_schedule.add_noise(x0_rot, noise_rot, t), t)
         losses = dict(pos=F.l1_loss(pred["pos"], noise_pos), rot=F.l1_loss(pred["rot6d"], noise_rot),
@@ -203,11 +213,12 @@ class Policy(nn.Module):
 
     # -------------------------------------------------------------- inference
     @torch.no_grad()
-    def sample(self, batch: dict, generator: torch.Generator | None = None,
+    def sample(self, batch: dict, generator: torch.Generator | list | None = None,
                sampler: str | None = None, steps: int | None = None) -> dict:
         """Denoise the next keypose from pure noise.
 
-        sampler "ddpm" or "ddim" and steps default to the diffusion config (100-step DDPM in the
+        generator: one CPU generator, or one per batch row (a batch of episodes: each row gets the noise it
+        would get alone). sampler "ddpm" or "ddim" and steps default to the diffusion config (100-step DDPM in the
         paper). Returns pos (B,E,3) world metres, rot6d (B,E,6) orthonormalised, quat (B,E,4)
         w-x-y-z, closedness (B,E) in [0, 1], head_yaw (B,) radians (zeros without a head)."""
         sampler = sampler or self.diffusion_cfg.sampler
@@ -215,8 +226,8 @@ class Policy(nn.Module):
         enc = self.encode(batch)
         B, E = batch["history_pos"].shape[0], self.num_eef
         dev = self.ws_low.device
-        x_pos = torch.randn((B, E, 3), generator=generator).to(dev)
-        x_rot = torch.randn((B, E, 6), generator=generator).to(dev)
+        x_pos = randn((B, E, 3), generator).to(dev)
+        x_rot = randn((B, E, 6), generator).to(dev)
         timesteps = inference_timesteps(self.diffusion_cfg.train_steps, steps)
         for i, t in enumerate(timesteps):
             t_prev = timesteps[i + 1] if i + 1 < len(timesteps) else -1

@@ -28,6 +28,14 @@ def make_betas(name: str, steps: int) -> torch.Tensor:
     raise ValueError(f"unknown beta schedule {name!r}")
 
 
+def randn(shape: tuple, generator=None, dtype=torch.float32) -> torch.Tensor:
+    """Standard normal draws on the CPU from one generator, or from a list of them, one per row of `shape`
+    (row i is then exactly what generator i draws for shape[1:], whatever the batch around it)."""
+    if isinstance(generator, (list, tuple)):
+        return torch.stack([torch.randn(shape[1:], generator=g, dtype=dtype) for g in generator])
+    return torch.randn(shape, generator=generator, dtype=dtype)
+
+
 def inference_timesteps(train_steps: int, inference_steps: int) -> list[int]:
     """Descending timesteps, evenly spaced from 0 ("leading" spacing): 100/10 -> 90, 80, ..., 0."""
     ratio = train_steps // inference_steps
@@ -68,7 +76,7 @@ class NoiseSchedule:
         if t_prev < 0:
             return mean
         variance = ((1 - abar_prev) / (1 - abar_t) * beta).clamp_min(1e-20)
-        noise = torch.randn(x_t.shape, generator=generator, dtype=x_t.dtype).to(x_t.device)
+        noise = randn(x_t.shape, generator, x_t.dtype).to(x_t.device)
         return mean + variance.sqrt() * noise
 
     def ddim_step(self, x_t, eps, t: int, t_prev: int) -> torch.Tensor:

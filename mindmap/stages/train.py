@@ -1,7 +1,9 @@
 """Policy training: AdamW, linear LR decay, validation, best/last checkpoints, exact resume.
 
-`train(...)` takes the config, the datasets and an output directory; mindmap.pipeline.train_stage builds the
-datasets and calls it (CLI: python -m mindmap.train).
+`train(...)` takes the config, the datasets and an output directory; `train_on` builds them from a dataset
+directory, and `launch` runs train_on in runtime.nproc_per_node processes under torchrun, each rank started as
+`python -m mindmap.stages.train REQUEST_JSON DATASET_DIR OUT_DIR`; mindmap.pipeline.train_stage calls one of the
+two (CLI: python -m mindmap.train).
 
 Determinism: batches are a pure function of (seed, iteration) (a fresh permutation per epoch),
 diffusion noise comes from one torch.Generator saved in the checkpoint, validation uses its own
@@ -10,20 +12,28 @@ fixed-seed generator, so a run killed and resumed from last.pt continues bit for
 from __future__ import annotations
 
 import csv
+import json
+import os
 import random
+import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
+from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import default_collate
 
 from mindmap import console
-from mindmap.atomic import atomic_write_csv
+from mindmap.atomic import atomic_write_csv, atomic_write_text
 from mindmap.cache import stage_hash
 from mindmap.config import ConfigError, ExperimentConfig
-from mindmap.config_io import from_dict, save_config, to_dict
+from mindmap.config_io import from_dict, load_config, save_config, to_dict, to_json
+from mindmap.data.dataset import KeyposeDataset, load_meta
 from mindmap.data.sample import PolicyShape
+from mindmap.device import autocast, device_name, prepare, to_device
+from mindmap.distributed import current_world, init_group, mean_over_ranks, run_torchrun
 from mindmap.policy.checkpoint import build_policy, load_checkpoint, save_checkpoint
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
 from mindmap.reproducible import reproducible_numerics
@@ -71,7 +81,8 @@ def _restore_rng(state: dict, noise_gen: torch.Generator) -> None:
 
 
 @torch.no_grad()
-def validate(policy: Policy, dataset, batch_size: int, seed: int) -> float:
+def validate(policy: Policy, dataset, batch_size: int, seed: int, device: torch.device = torch.device("cpu"),
+             precision: str = "fp32") -> float:
     """Mean total loss over `dataset` with fixed noise, so values compare across iterations."""
     if dataset is None or len(dataset) == 0:
         return float("nan")
@@ -81,7 +92,8 @@ def validate(policy: Policy, dataset, batch_size: int, seed: int) -> float:
     for start in range(0, len(dataset), batch_size):
         batch = default_collate([dataset[i] for i in range(start, min(start + batch_size, len(dataset)))])
         n = batch["target_pos"].shape[0]
-        total += policy.compute_loss(batch, gen)["total"].item() * n
+        with autocast(device, precision):
+            total += policy.compute_loss(to_device(batch, device), gen)["total"].item() * n
         count += n
     policy.train()
     return total / count
@@ -100,6 +112,9 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
           progress: bool = True) -> dict:
     """Train (or resume from out_dir/last.pt) the policy of `cfg`; returns summary figures.
 
+    On runtime.device; under torchrun (WORLD_SIZE > 1) with DistributedDataParallel: rank r trains on rows
+    [r B/W, (r+1) B/W) of every global batch of B = train.batch_size and of its noise, gradients are averaged, so
+    a step is one process's step on the whole batch up to float sums; rank 0 alone validates and writes.
     Datasets yield single samples in the mindmap/data/sample.py schema. workspace is the task box
     (xmin, ymin, zmin, xmax, ymax, zmax) in world metres. `callback(iteration, losses)` runs
     after every optimiser step (the tests use it to simulate a kill). Writes out_dir/{best.pt,
@@ -108,10 +123,18 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
     from tqdm import tqdm
 
     out = Path(out_dir)
+    world = current_world()
+    total_iters, bs = cfg.train.iterations, cfg.train.batch_size
+    if bs % world.size:
+        raise ConfigError(f"train.batch_size={bs}: expected a multiple of the {world.size} training processes")
+    share = bs // world.size
     out.mkdir(parents=True, exist_ok=True)
-    reproducible_numerics(cfg.train.num_threads)
+    device = prepare(cfg.runtime, world.local_rank)
+    init_group(world, device)
+    # the ranks of one CPU split its threads between them
+    reproducible_numerics(max(1, cfg.train.num_threads // world.size) if device.type == "cpu" else cfg.train.num_threads)
     torch.manual_seed(cfg.seed)
-    policy = build_policy(cfg, shape)
+    policy = build_policy(cfg, shape).to(device)
     optimizer, scheduler = make_optimizer(policy, cfg)
     noise_gen = torch.Generator().manual_seed(cfg.seed + 1)
     meta = shape.as_meta()
@@ -129,45 +152,53 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
         _restore_rng(state["rng"], noise_gen)
         iteration, best_val, best_iteration = state["iteration"], state["best_val"], state["best_iteration"]
         elapsed_before = state["elapsed_s"]
-        _truncate_log(log_path, iteration)
-        console.info(f"resuming from {out / 'last.pt'} at iteration {iteration}")
+        if world.is_main:
+            _truncate_log(log_path, iteration)
+            console.info(f"resuming from {out / 'last.pt'} at iteration {iteration}")
     elif cfg.train.init_from:
         init_weights(policy, Path(cfg.train.init_from), shape)
-    save_config(cfg, out)
-    console.info(describe_parameters(policy))
+    model = DistributedDataParallel(policy, device_ids=[device] if device.type == "cuda" else None) \
+        if world.size > 1 else policy
+    as_run = replace(cfg, runtime=replace(cfg.runtime, device=str(device), nproc_per_node=world.size))  # as it ran
+    if world.is_main:
+        save_config(as_run, out)
+        console.info(describe_parameters(policy) + f" on {device_name(device)}, {world.size} process(es)")
 
     def checkpoint(path: Path, full: bool):
-        state = dict(model=policy.state_dict(), config=to_dict(cfg), meta=meta, iteration=iteration,
+        state = dict(model=policy.state_dict(), config=to_dict(as_run), meta=meta, iteration=iteration,
                      best_val=best_val, best_iteration=best_iteration, elapsed_s=elapsed_before + time.time() - start)
         if full:
             state.update(optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(), rng=_rng_state(noise_gen))
         save_checkpoint(state, path)
 
-    total_iters, bs = cfg.train.iterations, cfg.train.batch_size
     start = time.time()
-    new_log = not log_path.exists()
-    log_file = log_path.open("a", newline="")
+    log_file = log_path.open("a", newline="") if world.is_main else open(os.devnull, "w")
     writer = csv.DictWriter(log_file, LOG_FIELDS, lineterminator="\n")  # the line ends atomic_write_csv uses
-    if new_log:
+    if world.is_main and log_file.tell() == 0:
         writer.writeheader()
     losses, val, ran = {}, float("nan"), 0
-    bar = tqdm(total=total_iters, initial=iteration, disable=not console.show_progress(progress), dynamic_ncols=True, desc="train")
+    bar = tqdm(total=total_iters, initial=iteration, dynamic_ncols=True, desc="train",
+               disable=not (world.is_main and console.show_progress(progress)))
     policy.train()
+    rows = slice(world.rank * share, (world.rank + 1) * share)  # this rank's rows of each global batch
     try:
         while iteration < total_iters:
-            idx = batch_indices(cfg.seed, iteration, bs, len(train_set))
-            batch = default_collate([train_set[i] for i in idx])
-            losses = policy.compute_loss(batch, noise_gen)
+            idx = batch_indices(cfg.seed, iteration, bs, len(train_set))[rows]
+            batch = to_device(default_collate([train_set[i] for i in idx]), device)
+            noise = {k: v[rows] for k, v in policy.draw_training_noise(bs, noise_gen).items()}
+            with autocast(device, cfg.runtime.precision):
+                losses = model(batch, noise)
             optimizer.zero_grad(set_to_none=True)
             losses["total"].backward()
             optimizer.step()
             lr = scheduler.get_last_lr()[0]
             scheduler.step()
             iteration += 1
+            losses = mean_over_ranks(losses, world)
             row = {k: f"{v.item():.6g}" for k, v in losses.items()}
             val = float("nan")
-            if iteration % cfg.train.val_every == 0 or iteration == total_iters:
-                val = validate(policy, val_set, bs, cfg.seed)
+            if world.is_main and (iteration % cfg.train.val_every == 0 or iteration == total_iters):
+                val = validate(policy, val_set, bs, cfg.seed, device, cfg.runtime.precision)
                 if not val >= best_val or best_iteration < 0:  # NaN (no validation set): keep the latest
                     best_val, best_iteration = val, iteration
                     checkpoint(out / "best.pt", full=False)
@@ -185,6 +216,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
         log_file.close()
     seconds = time.time() - start
     return dict(iterations=iteration, best_val_loss=best_val, best_iteration=best_iteration,
+                device=device_name(device), precision=cfg.runtime.precision, world_size=world.size,
                 final_train_loss=losses["total"].item() if losses else float("nan"),
                 final_val_loss=val, seconds=seconds, it_per_s=ran / seconds if seconds > 0 else float("nan"),
                 total_seconds=elapsed_before + seconds,  # with the attempts before a resume
@@ -204,3 +236,37 @@ def init_weights(policy: Policy, source: Path, shape: PolicyShape) -> None:
     except RuntimeError as error:
         raise ConfigError(f"train.init_from={str(source)!r}: a different model architecture ({error})") from None
     console.info(f"initialised from {path} (trained {state['iteration']} iterations)")
+
+
+SUMMARY = "train_summary.json"  # rank 0's summary for the launching process; removed once read
+
+
+def train_on(cfg: ExperimentConfig, data_dir: Path, out: Path, progress: bool = True) -> dict:
+    """train() on the dataset in `data_dir` (its train and validation episodes) into `out`."""
+    return train(cfg, KeyposeDataset(data_dir, "train", cfg.train.val_fraction),
+                 KeyposeDataset(data_dir, "val", cfg.train.val_fraction), out,
+                 PolicyShape.from_meta(load_meta(data_dir)), progress=progress)
+
+
+def launch(cfg: ExperimentConfig, data_dir: Path, out: Path) -> dict:
+    """train_on in cfg.runtime.nproc_per_node processes under torchrun; returns rank 0's summary."""
+    request = out / "train_request.json"  # the config as the ranks read it (a command line would be too long)
+    atomic_write_text(request, to_json(cfg))
+    (out / SUMMARY).unlink(missing_ok=True)
+    run_torchrun(cfg.runtime.nproc_per_node, __name__, [str(request), str(data_dir), str(out)])
+    summary = json.loads((out / SUMMARY).read_text())
+    (out / SUMMARY).unlink()
+    request.unlink()
+    return summary
+
+
+def main(argv: list[str]) -> int:
+    request, data_dir, out = (Path(a) for a in argv)
+    summary = train_on(load_config(request), data_dir, out)
+    if current_world().is_main:
+        atomic_write_text(out / SUMMARY, json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import shutil
 import time
+from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -15,8 +16,9 @@ from mindmap.checksums import write_manifest
 from mindmap.config import ExperimentConfig
 from mindmap.config_io import from_json, load_config, save_config
 from mindmap.data.dataset import load_meta
+from mindmap.device import device_name, prepare
 from mindmap.distributed import current_world
-from mindmap.report.store import git_commit, run_row
+from mindmap.report.store import RUNTIME_DEFAULTS, git_commit, run_row
 from mindmap.stages.dataset import build_dataset
 from mindmap.stages.demos import damaged_demos, generate_demos
 from mindmap.stages.evaluate import evaluate, failure_counts
@@ -98,12 +100,17 @@ def eval_stage(cfg: ExperimentConfig, root: Path, progress: bool = True) -> dict
         if not (out / DONE).is_file():
             checkpoint = train_stage(cfg, root, progress)
             out.mkdir(parents=True, exist_ok=True)
-            save_config(cfg, out)
+            device = prepare(cfg.runtime)
+            save_config(replace(cfg, runtime=replace(cfg.runtime, device=str(device))), out)  # as it runs
+            start = time.perf_counter()
             results = evaluate(cfg, "policy", checkpoint, out_csv=out / "episodes.csv", progress=progress,
                                resume=True)  # a killed evaluation keeps its finished episodes
+            # wall_s: the episodes' own time (with W workers, W episodes run at once); elapsed_s: this attempt's
             write_json(out / DONE, {"wall_s": sum(r.wall_s for r in results), "episodes": len(results),
                                      "successes": sum(r.success for r in results),
-                                     "failures": failure_counts(results), "git_commit": loaded_commit()})
+                                     "failures": failure_counts(results), "git_commit": loaded_commit(),
+                                     "device": device_name(device), "eval_workers": cfg.runtime.eval_workers,
+                                     "elapsed_s": time.perf_counter() - start})
     return read_done(out)
 
 
@@ -140,7 +147,12 @@ def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> 
     stages = provenance(cfg, root, evaluation)
     write_json(stage_dir(cfg, root, "eval") / PROVENANCE, stages)
     train_time = sum(stage["wall_s"] or 0.0 for stage in stages["train"])
+    trained = read_done(stage_dir(cfg, root, "train"))
+    device = trained.get("device", RUNTIME_DEFAULTS["device"])  # markers from before devices were recorded: cpu
+    evaluated = evaluation.get("device", RUNTIME_DEFAULTS["device"])
     return run_row(cfg.task.name, cfg.variant, cfg.seed, split=cfg.eval.split, episodes=evaluation["episodes"],
+                   device=device if evaluated == device else f"{device}, eval on {evaluated}",
+                   world_size=trained.get("world_size", 1), eval_workers=evaluation.get("eval_workers", 1),
                    successes=evaluation["successes"], train_time_s=round(train_time, 1),
                    eval_time_s=round(evaluation["wall_s"], 1), config_hash=stage_hash(cfg, "eval"),
                    # the commit the evaluation ran on, also when another sweep reuses the cached run

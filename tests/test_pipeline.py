@@ -214,16 +214,13 @@ def test_a_run_started_twice_trains_and_evaluates_once(tmp_path, monkeypatch, st
         calls.append(stage)
         time.sleep(0.3)
         if stage == "train":
-            (Path(args[3]) / "best.pt").touch()  # train(cfg, train_set, val_set, out_dir, ...) leaves a checkpoint
+            (Path(args[2]) / "best.pt").touch()  # train_on(cfg, data_dir, out_dir, ...) leaves a checkpoint
         return [] if stage == "eval" else {"total_seconds": 0.3}  # what train() returns that the stage reads
 
     cfg = build_config("cube_stacking", preset="smoke")
     if stage == "train":
         monkeypatch.setattr(pipeline, "dataset_stage", lambda *a: tmp_path)
-        monkeypatch.setattr(pipeline, "load_meta", lambda d: {
-            "feature_dim": 1, "num_eef": 1, "has_head": False, "workspace": (0,) * 6})
-        monkeypatch.setattr(pipeline, "KeyposeDataset", lambda *a: None)
-        monkeypatch.setattr(pipeline, "train", slow)
+        monkeypatch.setattr(pipeline, "train_on", slow)
         run = pipeline.train_stage
     else:
         monkeypatch.setattr(pipeline, "train_stage", lambda *a: tmp_path)

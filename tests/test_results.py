@@ -93,9 +93,23 @@ def test_rows_say_their_split_and_files_from_before_splits_read_as_test_rows(tmp
     with pytest.raises(ValueError, match="split 'val'; allowed: test, dev"):
         append_run(path, dict(ok("cube_stacking", "mindmap", 0, 4), split="val"))
     legacy = tmp_path / "legacy.csv"
-    header = ",".join(c for c in report.COLUMNS if c != "split")
-    legacy.write_text(header + "\nmug_in_drawer,mindmap,0,50,38,0.76,1.0,2.0,h,c,ok,\n")
+    header = ",".join(report.COLUMNS[:report.COLUMNS.index("error") + 1])
+    legacy.write_text(header.replace("split,", "") + "\nmug_in_drawer,mindmap,0,50,38,0.76,1.0,2.0,h,c,ok,\n")
     assert read_runs(legacy)[0]["split"] == "test"
+
+
+def test_rows_say_where_they_ran_and_older_files_read_as_one_cpu_process(tmp_path):
+    path = tmp_path / "runs.csv"
+    append_run(path, run_row("mug_in_drawer", "mindmap", 0, episodes=4, successes=1, train_time_s=1.0,
+                             eval_time_s=1.0, config_hash="h", git_commit="c", device="cuda:0 (NVIDIA H100)",
+                             world_size=2, eval_workers=4))
+    row = read_runs(path)[0]
+    assert (row["device"], row["world_size"], row["eval_workers"]) == ("cuda:0 (NVIDIA H100)", 2, 4)
+    older = tmp_path / "older.csv"
+    older.write_text(",".join(report.COLUMNS[:report.COLUMNS.index("error") + 1])
+                     + "\nmug_in_drawer,mindmap,0,test,50,38,0.76,1.0,2.0,h,c,ok,\n")
+    row = read_runs(older)[0]
+    assert (row["device"], row["world_size"], row["eval_workers"]) == ("cpu", 1, 1)
 
 
 def test_failed_row_needs_an_error(tmp_path):

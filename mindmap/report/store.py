@@ -15,15 +15,22 @@ from pathlib import Path
 from mindmap.atomic import atomic_write_text, csv_text
 from mindmap.locks import exclusive_lock
 
+# device: where the run trained ("cpu", "cuda:0 (card)"), with ", eval on ..." when it evaluated elsewhere;
+# world_size: its training processes; eval_workers: its simulator processes at evaluation
 COLUMNS = ("task", "variant", "seed", "split", "episodes", "successes", "success_rate", "train_time_s",
-           "eval_time_s", "config_hash", "git_commit", "status", "error")
-LEGACY_COLUMNS = tuple(c for c in COLUMNS if c != "split")  # files written before splits existed: all test rows
+           "eval_time_s", "config_hash", "git_commit", "status", "error", "device", "world_size", "eval_workers")
+RUNTIME_DEFAULTS = {"device": "cpu", "world_size": 1, "eval_workers": 1}  # every run before they were recorded
+# the headers of files written before a column existed -> what their rows held (splits came first, then devices)
+OLDER_HEADERS = {tuple(c for c in COLUMNS if c not in RUNTIME_DEFAULTS): RUNTIME_DEFAULTS,
+                 tuple(c for c in COLUMNS if c not in RUNTIME_DEFAULTS and c != "split"): dict(RUNTIME_DEFAULTS,
+                                                                                             split="test")}
 STATUSES = ("ok", "failed")
 SPLITS = ("test", "dev")  # eval.split: the episodes a row was evaluated on
-INT_COLUMNS = ("seed", "episodes", "successes")
+INT_COLUMNS = ("seed", "episodes", "successes", "world_size", "eval_workers")
 FLOAT_COLUMNS = ("success_rate", "train_time_s", "eval_time_s")
 # numbers a failed run may not have; an ok run must have all of them
-OPTIONAL_FOR_FAILED = ("episodes", "successes", "success_rate", "train_time_s", "eval_time_s")
+OPTIONAL_FOR_FAILED = ("episodes", "successes", "success_rate", "train_time_s", "eval_time_s", "world_size",
+                       "eval_workers")
 
 RunKey = tuple  # (task, variant, seed)
 
@@ -32,7 +39,8 @@ RunKey = tuple  # (task, variant, seed)
 
 def run_row(task: str, variant: str, seed: int, *, split: str = "test", episodes: int | None = None,
             successes: int | None = None, train_time_s: float | None = None, eval_time_s: float | None = None,
-            config_hash: str = "", git_commit: str = "", error: str | BaseException | None = None) -> dict:
+            config_hash: str = "", git_commit: str = "", error: str | BaseException | None = None,
+            device: str = "cpu", world_size: int = 1, eval_workers: int = 1) -> dict:
     """A complete runs.csv row; status is "failed" when `error` is given, success_rate is computed."""
     rate = successes / episodes if episodes and successes is not None else None
     if error is not None and not isinstance(error, str):
@@ -40,7 +48,8 @@ def run_row(task: str, variant: str, seed: int, *, split: str = "test", episodes
     return {"task": task, "variant": variant, "seed": seed, "split": split, "episodes": episodes,
             "successes": successes, "success_rate": rate, "train_time_s": train_time_s, "eval_time_s": eval_time_s,
             "config_hash": config_hash, "git_commit": git_commit,
-            "status": "failed" if error is not None else "ok", "error": error or ""}
+            "status": "failed" if error is not None else "ok", "error": error or "", "device": device,
+            "world_size": world_size, "eval_workers": eval_workers}
 
 
 def git_commit(cwd: str | Path | None = None) -> str:
@@ -139,13 +148,13 @@ def read_runs(csv_path: str | Path) -> list[dict]:
         reader = csv.DictReader(handle)
         if reader.fieldnames is None:
             return []
-        legacy = tuple(reader.fieldnames) == LEGACY_COLUMNS
-        if tuple(reader.fieldnames) != COLUMNS and not legacy:
+        header = tuple(reader.fieldnames)
+        if header != COLUMNS and header not in OLDER_HEADERS:
             raise ValueError(f"{path}: header {reader.fieldnames} is not the runs.csv schema {list(COLUMNS)}")
         rows = []
         for line, row in enumerate(reader, start=2):
             try:
-                rows.append(validate_row(dict(row, split="test") if legacy else row))
+                rows.append(validate_row(dict(row, **OLDER_HEADERS.get(header, {}))))
             except ValueError as err:
                 raise ValueError(f"{path}:{line}: {err}") from None
     return rows

@@ -17,9 +17,12 @@ from tqdm import tqdm
 
 from mindmap import console
 from mindmap.atomic import atomic_write_csv
-from mindmap.config import ConfigError, ExperimentConfig
-from mindmap.config_io import apply_overrides, load_config
+from mindmap.config import ConfigError, ExperimentConfig, RuntimeConfig
+from mindmap.config_io import apply_overrides, from_json, load_config, to_json
 from mindmap.data.tokens import TokenBuilder, keypose_arrays
+from mindmap.decision_server import RemoteExtractor, RemotePolicy, serve, worker_loop
+from mindmap.device import autocast, prepare, to_device
+from mindmap.features import make_extractor
 from mindmap.features.pca import PCA
 from mindmap.policy.checkpoint import load_policy
 from mindmap.policy.model import token_streams
@@ -76,9 +79,10 @@ class PolicyActor:
     decision, so only that frame is rendered and featurized (the map would be unused).
     """
 
-    def __init__(self, env, cfg: ExperimentConfig, policy, pca=None):
-        self.env, self.cfg, self.policy = env, cfg, policy
-        self.tokens = TokenBuilder(cfg, env.spec, pca)
+    def __init__(self, env, cfg: ExperimentConfig, policy, pca=None, extractor=None,
+                 device: torch.device = torch.device("cpu")):
+        self.env, self.cfg, self.policy, self.device = env, cfg, policy, device
+        self.tokens = TokenBuilder(cfg, env.spec, pca, extractor)
         self.generator = torch.Generator()
         self.streams = token_streams(cfg.model)  # build only what the policy reads: mesh extraction is costly
         self.uses_memory = "mesh" in self.streams
@@ -132,9 +136,11 @@ class PolicyActor:
     def choose_next(self):
         if self.latest_step != self.env.steps:  # the demos also record a frame whenever a keypose ends
             self._observe(self.env.steps)
-        with torch.inference_mode():
-            out = self.policy.sample(self._batch(), generator=self.generator, sampler=self.cfg.diffusion.sampler,
+        with torch.inference_mode(), autocast(self.device, self.cfg.runtime.precision):
+            out = self.policy.sample(to_device(self._batch(), self.device), generator=self.generator,
+                                     sampler=self.cfg.diffusion.sampler,
                                      steps=self.cfg.diffusion.inference_steps)  # the eval config's, not the checkpoint's
+        out = {key: value.float().cpu() for key, value in out.items()}
         keypose = Keypose(pos=out["pos"][0].numpy().astype(np.float64), quat=out["quat"][0].numpy().astype(np.float64),
                           closedness=(out["closedness"][0].numpy() > 0.5).astype(np.float64),
                           head_yaw=float(out["head_yaw"][0]) if self.env.spec.has_head else 0.0)
@@ -175,9 +181,10 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     """Evaluate over the held-out seeds of eval.split (EvalConfig.seeds()), in seed order.
 
     Each finished episode is written to `out_csv` at once (atomically, all rows so far), so a
-    killed evaluation loses at most the episode in progress; with resume=True the episodes
+    killed evaluation loses at most the episodes in progress; with resume=True the episodes
     already in `out_csv` are kept and only the missing seeds are run. `policy_actor` replaces
-    PolicyActor by a subclass (a diagnostic in tools/).
+    PolicyActor by a subclass (a diagnostic in tools/). With runtime.eval_workers W > 1, W simulator
+    processes run the episodes and this one batches their VFM and policy calls (mindmap.decision_server).
     """
     n = episodes if episodes is not None else cfg.eval.episodes
     if n < 1:
@@ -185,13 +192,21 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     seeds = replace(cfg.eval, episodes=n).seeds()
     done = {r.seed: r for r in read_episodes_csv(out_csv)} if resume and out_csv and Path(out_csv).is_file() else {}
     todo = [seed for seed in seeds if seed not in done]
-    if todo:
+
+    def finished(result: EpisodeResult) -> None:
+        done[result.seed] = result
+        if out_csv is not None:
+            write_episodes_csv([done[s] for s in seeds if s in done], Path(out_csv))
+
+    if todo and cfg.runtime.eval_workers > 1:
+        if policy_actor is not None:
+            raise ConfigError("a PolicyActor subclass (a diagnostic) runs in this process: use runtime.eval_workers=1")
+        evaluate_in_workers(cfg, actor, checkpoint, todo, finished, progress)
+    elif todo:
         env, agent = make_actor(cfg, actor, checkpoint, policy_actor)
         try:
             for seed in tqdm(todo, desc=f"eval {cfg.task.name} {actor}", disable=not console.show_progress(progress)):
-                done[seed] = run_episode(env, agent, seed, cfg)
-                if out_csv is not None:
-                    write_episodes_csv([done[s] for s in seeds if s in done], Path(out_csv))
+                finished(run_episode(env, agent, seed, cfg))
         finally:
             env.close()
     results = [done[s] for s in seeds]
@@ -211,9 +226,61 @@ def make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None, polic
     if actor == "idle":
         return env, IdleActor(env)
     reproducible_numerics(cfg.train.num_threads)  # the sweep's thread count: the CLI and replays rerun its episodes
-    policy, _ = load_policy(checkpoint)
-    pca_path = Path(checkpoint) / "pca.npz"
-    return env, (policy_actor or PolicyActor)(env, cfg, policy, PCA.load(pca_path) if pca_path.is_file() else None)
+    device = prepare(cfg.runtime)
+    policy = load_policy(checkpoint)[0].to(device)
+    return env, (policy_actor or PolicyActor)(env, cfg, policy, load_pca(checkpoint), device=device)
+
+
+def load_pca(checkpoint: Path) -> PCA | None:
+    """The checkpoint's feature reduction (pca.npz beside best.pt), None when its features are not reduced."""
+    path = Path(checkpoint) / "pca.npz"
+    return PCA.load(path) if path.is_file() else None
+
+
+def evaluate_in_workers(cfg: ExperimentConfig, actor: str, checkpoint: Path | None, seeds: list[int],
+                        finished, progress: bool) -> None:
+    """The episodes of `seeds` on runtime.eval_workers simulator processes; the VFM and the policy run here, on
+    runtime.device, one batched call for all the workers waiting on them. finished(result) per episode."""
+    if actor not in ("policy", "expert", "idle"):
+        raise ConfigError(f"actor {actor!r}: expected policy, expert or idle")
+    reproducible_numerics(cfg.train.num_threads)
+    device, policy, extractor = prepare(cfg.runtime), None, None
+    if actor == "policy":
+        policy = load_policy(checkpoint)[0].to(device)
+        extractor = make_extractor(cfg.features, device, cfg.runtime.precision)
+    spec = (extractor.name, extractor.stride, extractor.dim) if extractor else None
+    bar = tqdm(total=len(seeds), desc=f"eval {cfg.task.name} {actor} x{cfg.runtime.eval_workers}",
+               disable=not console.show_progress(progress))
+
+    def on_result(result: EpisodeResult) -> None:
+        finished(result)
+        bar.update(1)
+
+    def died(seed: int, reason: str, wall_s: float) -> None:
+        on_result(EpisodeResult(seed, False, 0, 0, wall_s, reason))
+
+    try:
+        serve(episode_worker, (to_json(cfg), actor, str(checkpoint) if checkpoint else "", spec),
+              cfg.runtime.eval_workers, seeds, policy, extractor, device, cfg.runtime.precision, on_result, died)
+    finally:
+        bar.close()
+
+
+def episode_worker(conn, cfg_json: str, actor: str, checkpoint: str, extractor_spec) -> None:
+    """A spawned simulator process of evaluate_in_workers: its env, map and token sampling, with the VFM and the
+    policy answered by the server (mindmap.decision_server)."""
+    cfg = from_json(cfg_json)
+    reproducible_numerics(1)
+    env = get_task(cfg.task.name).make_env(cfg.task)
+    try:
+        if actor == "policy":
+            agent = PolicyActor(env, cfg, RemotePolicy(conn), load_pca(Path(checkpoint)),
+                                RemoteExtractor(conn, cfg.features, *extractor_spec))
+        else:
+            agent = ExpertActor(env) if actor == "expert" else IdleActor(env)
+        worker_loop(conn, lambda seed: run_episode(env, agent, seed, cfg))
+    finally:
+        env.close()
 
 
 FIELDS = list(EpisodeResult.__annotations__)
@@ -241,7 +308,7 @@ def checkpoint_config(checkpoint: Path, overrides: list[str]) -> ExperimentConfi
     fields may change)."""
     if not (Path(checkpoint) / "config.json").is_file():
         raise ConfigError(f"--checkpoint {checkpoint}: no config.json there (a train stage directory is needed)")
-    trained = load_config(checkpoint)
+    trained = replace(load_config(checkpoint), runtime=RuntimeConfig())  # where it trained is not where it runs
     cfg = apply_overrides(trained, overrides)
     for section in ("features", "reconstruction", "model"):
         if getattr(cfg, section) != getattr(trained, section):

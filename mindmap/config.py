@@ -230,7 +230,7 @@ class EvalConfig:
 class RuntimeConfig:
     """Where and how a run computes, not what it computes: in no stage hash, recorded in config.json, DONE.json
     and the runs.csv row. On CPU at fp32 with one process the numbers are bit-identical to a run without it."""
-    device: str = "auto"              # auto (CUDA when available) | cpu | cuda | cuda:N; the TSDF stays on the CPU
+    device: str = "auto"              # auto (CUDA when available), cpu, cuda or cuda:N; the TSDF stays on the CPU
     precision: Literal["fp32", "bf16"] = "fp32"  # bf16: autocast of the policy and the VFM (for CUDA; slower on CPU)
     nproc_per_node: int = 1           # training processes (DistributedDataParallel); a sweep launches torchrun
     eval_workers: int = 1             # simulator processes per evaluation, their decisions batched
@@ -249,7 +249,7 @@ DEVICE_PATTERN = re.compile(r"auto|cpu|cuda(:\d+)?")
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """One run: a section per stage plus the run's name (task, variant, seed)."""
+    """One run: a section per stage, where it computes (runtime), and the run's name (task, variant, seed)."""
     task: TaskConfig = field(default_factory=TaskConfig)
     reconstruction: ReconstructionConfig = field(default_factory=ReconstructionConfig)
     features: FeaturesConfig = field(default_factory=FeaturesConfig)

@@ -1,11 +1,16 @@
 """Evaluation with W simulator processes: each runs episodes, this process runs the VFM and the policy for all.
 
 A worker's actor holds a RemoteExtractor and a RemotePolicy: instead of computing, they send a request and wait.
-Once every worker with an episode in hand is waiting, the server answers all of them with one VFM call per
-input size and one policy sampling call, on runtime.device. Each episode keeps its own noise generator (its
-state travels with the request), so an episode draws the same noise as in the serial evaluation, and results
-differ from it only by the float sums of a batch (about 3e-8 on a decision). A worker that dies (a simulator
-crash, the OOM killer) fails its episode with that reason; a new worker takes the next one.
+Whenever the server is free it answers every request that has arrived, with one VFM call per input size and one
+policy sampling call, on runtime.device. It never waits for a batch to fill, so the simulators run while it
+computes, and the more workers, the larger the batches that gather meanwhile (continuous batching).
+
+Each episode keeps its own noise generator (its state travels with the request), so it draws the same noise as in
+the serial evaluation. Results differ from it only by a batch's float sums: 0 for DINOv2 on the CPU, 6e-8 m on a
+decision, which the closed loop can still amplify into another outcome (docs/scaling.md). A worker that dies (a
+simulator crash, the OOM killer) fails its episode with that reason and a new worker takes the next one; three
+deaths in a row end the evaluation with an error (workers that cannot run at all must not look like failed
+episodes).
 
 Messages: worker -> server ("features", input_size, rgb) | ("decide", batch, generator state, sampler, steps) |
 ("result", EpisodeResult) | ("error", traceback); server -> worker: a seed, None (stop), features, or
@@ -68,6 +73,9 @@ def worker_loop(conn: Connection, run_episode: Callable) -> None:
         conn.send(("result", result))
 
 
+MAX_DEATHS_IN_A_ROW = 3
+
+
 class Worker:
     def __init__(self, context, target: Callable, args: tuple):
         self.conn, child = context.Pipe()
@@ -84,6 +92,7 @@ def serve(target: Callable, args: tuple, workers: int, seeds: list[int], policy,
     worker died."""
     context = multiprocessing.get_context("spawn")  # a forked torch/OpenMP/EGL runtime can hang
     queue, pool = deque(seeds), [Worker(context, target, args) for _ in range(min(workers, len(seeds)))]
+    deaths_in_a_row = 0  # workers that keep dying (a broken install, no GL) are the evaluation's failure
     extractors = {extractor.input_size: extractor} if extractor is not None else {}  # none for an expert
     try:
         while queue or any(w.seed is not None for w in pool):
@@ -92,25 +101,29 @@ def serve(target: Callable, args: tuple, workers: int, seeds: list[int], policy,
                     worker.seed, worker.started = queue.popleft(), time.perf_counter()
                     worker.conn.send(worker.seed)
             computing = [w for w in pool if w.seed is not None and w.request is None]
-            if computing:  # wait until every worker with an episode is waiting on us
-                for conn in wait([w.conn for w in computing]):
+            pending = any(w.request is not None for w in pool)
+            if computing:  # what has arrived; block only when nothing waits to be answered
+                for conn in wait([w.conn for w in computing], timeout=0 if pending else None):
                     worker = next(w for w in computing if w.conn is conn)
                     try:
                         message = conn.recv()
                     except (EOFError, ConnectionResetError):
                         worker.process.join(timeout=10)
-                        died(worker.seed, f"worker died (exit code {worker.process.exitcode})",
-                             time.perf_counter() - worker.started)
+                        reason = f"worker died (exit code {worker.process.exitcode})"
+                        deaths_in_a_row += 1
+                        if deaths_in_a_row >= MAX_DEATHS_IN_A_ROW:
+                            raise RuntimeError(f"{deaths_in_a_row} evaluation workers in a row died ({reason}), "
+                                               f"the last on seed {worker.seed}: not an episode's failure") from None
+                        died(worker.seed, reason, time.perf_counter() - worker.started)
                         pool[pool.index(worker)] = Worker(context, target, args)
                         continue
                     if message[0] == "result":
                         on_result(message[1])
-                        worker.seed = None
+                        worker.seed, deaths_in_a_row = None, 0
                     elif message[0] == "error":
                         raise RuntimeError(f"evaluation worker failed on seed {worker.seed}:\n{message[1]}")
                     else:
                         worker.request = message
-                continue
             waiting = [w for w in pool if w.request is not None]
             answer_features([w for w in waiting if w.request[0] == "features"], extractors)
             answer_decisions([w for w in waiting if w.request[0] == "decide"], policy, device, precision)

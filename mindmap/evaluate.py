@@ -14,7 +14,7 @@ from pathlib import Path
 
 from mindmap.cli import add_config_arguments, add_runtime_arguments, entry_point, load_imports
 from mindmap.errors import ConfigError
-from mindmap.stages.evaluate import checkpoint_config, evaluate, failure_counts
+from mindmap.stages.evaluate import ACTORS, checkpoint_config, evaluate, failure_counts
 from mindmap.variants import build_config
 
 
@@ -24,7 +24,7 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", help="task name (default: the checkpoint's)")
     parser.add_argument("--checkpoint", type=Path, help="checkpoint directory (with config.json)")
-    parser.add_argument("--actor", default="policy", choices=["policy", "expert", "idle"])
+    parser.add_argument("--actor", default="policy", choices=ACTORS)
     parser.add_argument("--episodes", type=int, help="episodes (default eval.episodes)")
     parser.add_argument("--out", type=Path, help="per-episode CSV to write")
     add_config_arguments(parser)

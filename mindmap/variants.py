@@ -62,8 +62,11 @@ def privileged_camera(cfg):  # 3D Diffuser Actor plus an external camera that al
 # ---------------------------------------------------------------- presets
 
 @preset("paper")
-def paper(cfg):  # the published hyperparameters (docs/reproducing.md)
-    return cfg
+def paper(cfg):  # the published hyperparameters and inputs (docs/reproducing.md)
+    # 512 x 512 images and a 32 x 32 feature grid, as the reference (AM-RADIO at 512 px, patch 16): DINOv2's
+    # patch 14 gives 32 x 32 at 448 px; full 384-d features (no PCA), 2048 map tokens, 100 demos, 100k x 32
+    cfg = _set(cfg, "task", image_size=512)
+    return _set(cfg, "features", input_size=448)
 
 
 @preset("cpu")

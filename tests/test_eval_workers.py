@@ -18,11 +18,18 @@ from mindmap.variants import build_config
 
 def test_workers_get_their_features_and_a_dead_worker_fails_only_its_episode():
     results, deaths = [], []
-    serve(fake_worker, (1000002,), 2, list(range(1000000, 1000006)), None, make_extractor(FEATURES),
+    serve(fake_worker, ((1000002,),), 2, list(range(1000000, 1000006)), None, make_extractor(FEATURES),
           torch.device("cpu"), "fp32", results.append, lambda seed, reason, wall: deaths.append((seed, reason)))
     assert deaths == [(1000002, "worker died (exit code 7)")]
     assert sorted(r.seed for r in results) == [1000000, 1000001, 1000003, 1000004, 1000005]  # the run went on
     assert all(r.success for r in results)  # each worker's features are the ones it would compute itself
+
+
+def test_workers_that_keep_dying_end_the_evaluation_instead_of_failing_every_episode():
+    seeds = list(range(1000000, 1000006))
+    with pytest.raises(RuntimeError, match="3 evaluation workers in a row died"):
+        serve(fake_worker, (tuple(seeds),), 1, seeds, None, None, torch.device("cpu"), "fp32",
+              lambda result: None, lambda *died: None)
 
 
 def test_a_batch_of_decisions_matches_each_decision_alone():

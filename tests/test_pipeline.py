@@ -50,6 +50,20 @@ def done_files(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_sweep_trains_under_torchrun_and_evaluates_in_workers_and_its_row_says_so(tmp_path, cache):
+    result = sweep(tmp_path, "--variants", "mindmap", "--seeds", "0", "--set", "eval.episodes=2", "--device", "cpu",
+                   "--nproc-per-node", "2", "--eval-workers", "2")
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    (row,) = rows(tmp_path)
+    assert (row["status"], row["episodes"], row["device"], row["world_size"], row["eval_workers"]) == (
+        "ok", "2", "cpu", "2", "2")
+    train_dir, eval_dir = (next(p for p in (cache / stage).iterdir() if p.is_dir()) for stage in ("train", "eval"))
+    assert json.loads((train_dir / "config.json").read_text())["runtime"]["nproc_per_node"] == 2
+    assert json.loads((eval_dir / DONE).read_text())["eval_workers"] == 2
+    assert {p.name for p in train_dir.iterdir()} == {"best.pt", "last.pt", "config.json", "log.csv", "pca.npz", DONE}
+
+
+@pytest.mark.slow
 def test_smoke_sweep_end_to_end_then_resume(tmp_path, cache):
     result = sweep(tmp_path, "--variants", "mindmap", "diffuser_actor", "--seeds", "0")
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]

@@ -215,11 +215,18 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     return results
 
 
+ACTORS = ("policy", "expert", "idle")
+
+
+def check_actor(actor: str) -> None:
+    if actor not in ACTORS:
+        raise ConfigError(f"actor {actor!r}: expected one of {', '.join(ACTORS)}")
+
+
 def make_actor(cfg: ExperimentConfig, actor: str, checkpoint: Path | None, policy_actor=None):
     """(env, actor) for `actor` in policy / expert / idle. A policy actor is `policy_actor` (a PolicyActor
     subclass, e.g. a recorder in tools/) or PolicyActor, with the checkpoint's policy and PCA."""
-    if actor not in ("policy", "expert", "idle"):
-        raise ConfigError(f"actor {actor!r}: expected policy, expert or idle")
+    check_actor(actor)
     env = get_task(cfg.task.name).make_env(cfg.task)
     if actor == "expert":
         return env, ExpertActor(env)
@@ -241,8 +248,7 @@ def evaluate_in_workers(cfg: ExperimentConfig, actor: str, checkpoint: Path | No
                         finished, progress: bool) -> None:
     """The episodes of `seeds` on runtime.eval_workers simulator processes; the VFM and the policy run here, on
     runtime.device, one batched call for all the workers waiting on them. finished(result) per episode."""
-    if actor not in ("policy", "expert", "idle"):
-        raise ConfigError(f"actor {actor!r}: expected policy, expert or idle")
+    check_actor(actor)
     reproducible_numerics(cfg.train.num_threads)
     device, policy, extractor = prepare(cfg.runtime), None, None
     if actor == "policy":

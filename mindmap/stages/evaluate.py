@@ -246,14 +246,17 @@ def load_pca(checkpoint: Path) -> PCA | None:
 
 def evaluate_in_workers(cfg: ExperimentConfig, actor: str, checkpoint: Path | None, seeds: list[int],
                         finished, progress: bool) -> None:
-    """The episodes of `seeds` on runtime.eval_workers simulator processes; the VFM and the policy run here, on
-    runtime.device, one batched call for all the workers waiting on them. finished(result) per episode."""
+    """The episodes of `seeds` on runtime.eval_workers simulator processes; the policy runs here, on runtime.device,
+    one batched call for all the workers waiting on it, and so does the VFM on a GPU. On the CPU each worker runs its
+    own VFM: the workers' cores then featurize in parallel, where a batch would gain little (DINOv2 gives the same
+    features at any batch size there). finished(result) per episode."""
     check_actor(actor)
     reproducible_numerics(cfg.train.num_threads)
     device, policy, extractor = prepare(cfg.runtime), None, None
     if actor == "policy":
         policy = load_policy(checkpoint)[0].to(device)
-        extractor = make_extractor(cfg.features, device, cfg.runtime.precision)
+        if device.type != "cpu":
+            extractor = make_extractor(cfg.features, device, cfg.runtime.precision)
     spec = (extractor.name, extractor.stride, extractor.dim) if extractor else None
     bar = tqdm(total=len(seeds), desc=f"eval {cfg.task.name} {actor} x{cfg.runtime.eval_workers}",
                disable=not console.show_progress(progress))
@@ -280,8 +283,8 @@ def episode_worker(conn, cfg_json: str, actor: str, checkpoint: str, extractor_s
     env = get_task(cfg.task.name).make_env(cfg.task)
     try:
         if actor == "policy":
-            agent = PolicyActor(env, cfg, RemotePolicy(conn), load_pca(Path(checkpoint)),
-                                RemoteExtractor(conn, cfg.features, *extractor_spec))
+            extractor = RemoteExtractor(conn, cfg.features, *extractor_spec) if extractor_spec else None  # else its own
+            agent = PolicyActor(env, cfg, RemotePolicy(conn), load_pca(Path(checkpoint)), extractor)
         else:
             agent = ExpertActor(env) if actor == "expert" else IdleActor(env)
         worker_loop(conn, lambda seed: run_episode(env, agent, seed, cfg))

@@ -1,4 +1,5 @@
-"""Evaluation with W simulator processes: each runs episodes, this process runs the VFM and the policy for all.
+"""Evaluation with W simulator processes: each runs episodes, this process runs the policy (and, on a GPU, the VFM)
+for all of them; on the CPU each worker featurizes its own frames (mindmap.stages.evaluate.evaluate_in_workers).
 
 A worker's actor holds a RemoteExtractor and a RemotePolicy: instead of computing, they send a request and wait.
 Whenever the server is free it answers every request that has arrived, with one VFM call per input size and one

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from mindmap import console
-from mindmap.cli import add_verbosity_arguments, apply_verbosity, entry_point
+from mindmap.cli import add_runtime_arguments, add_verbosity_arguments, apply_verbosity, entry_point
 from mindmap.errors import ConfigError
 from mindmap.report.decisions import DecisionLog
 from mindmap.report.rollout_strip import draw
@@ -33,11 +33,11 @@ REASONS = {"wrong_target": "the mug went into the other drawer (the one holding 
            "toppled": "the mug is in the right drawer but lying on its side", "timeout": "the step cap came first"}
 
 
-def evaluate_pretrained(job: tuple[str, int, str, int]) -> dict:
-    """Launcher job (checkpoint dir, episodes, out dir, max_steps or 0): its episodes and, for a policy with
-    memory, the rollout strip of its first success (or first episode)."""
-    checkpoint, episodes, out, max_steps = job
-    overrides = [f"eval.episodes={episodes}"] + ([f"eval.max_steps={max_steps}"] if max_steps else [])
+def evaluate_pretrained(job: tuple[str, int, str, int, tuple[str, ...]]) -> dict:
+    """Launcher job (checkpoint dir, episodes, out dir, max_steps or 0, --device/--precision overrides): its episodes
+    and, for a policy with memory, the rollout strip of its first success (or first episode)."""
+    checkpoint, episodes, out, max_steps, runtime = job
+    overrides = [f"eval.episodes={episodes}", *runtime] + ([f"eval.max_steps={max_steps}"] if max_steps else [])
     cfg = checkpoint_config(Path(checkpoint), overrides)
     out = Path(out) / cfg.variant
     out.mkdir(parents=True, exist_ok=True)
@@ -88,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="policies evaluated at once (default 2)")
     parser.add_argument("--dir", type=Path, default=PRETRAINED_DIR, help="where the checkpoints are (default pretrained/)")
     parser.add_argument("--max-steps", type=int, default=0, help=argparse.SUPPRESS)  # tests: shorter episodes
+    add_runtime_arguments(parser, training=False, evaluation=False)
+    parser.set_defaults(overrides=[])
     add_verbosity_arguments(parser)
     args = parser.parse_args(argv)
     apply_verbosity(args)
@@ -100,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (checkpoint / "best.pt").is_file():
             raise ConfigError(f"{checkpoint}: no best.pt there; expected the shipped checkpoints in {args.dir}")
     start = time.perf_counter()
-    jobs = [(str(c), args.episodes, str(args.out), args.max_steps) for c in checkpoints]
+    jobs = [(str(c), args.episodes, str(args.out), args.max_steps, tuple(args.overrides)) for c in checkpoints]
     rows = {}
     for job, outcome in LocalLauncher(jobs=min(args.jobs, len(jobs))).run(evaluate_pretrained, jobs):
         if isinstance(outcome, BaseException):

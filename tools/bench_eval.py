@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import platform
 import sys
 import time
 from dataclasses import replace
@@ -46,7 +45,7 @@ def main(argv=None) -> int:
         print(f"eval_workers={workers}: {per_episode:.1f} s per episode, {successes}/{args.episodes} successes",
               flush=True)
     ratio = rows[0]["s_per_episode"] / rows[1]["s_per_episode"]
-    print(f"ratio serial / {args.workers} workers: {ratio:.2f}x ({os.cpu_count()} cores, {platform.processor()})")
+    print(f"ratio serial / {args.workers} workers: {ratio:.2f}x ({os.cpu_count()} cores)")
     args.out.mkdir(parents=True, exist_ok=True)
     with open(args.out / "bench_eval.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, list(rows[0]) + ["ratio"])

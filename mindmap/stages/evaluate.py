@@ -137,9 +137,9 @@ class PolicyActor:
         if self.latest_step != self.env.steps:  # the demos also record a frame whenever a keypose ends
             self._observe(self.env.steps)
         with torch.inference_mode(), autocast(self.device, self.cfg.runtime.precision):
+            # the eval config's sampler and steps, not the checkpoint's
             out = self.policy.sample(to_device(self._batch(), self.device), generator=self.generator,
-                                     sampler=self.cfg.diffusion.sampler,
-                                     steps=self.cfg.diffusion.inference_steps)  # the eval config's, not the checkpoint's
+                                     sampler=self.cfg.diffusion.sampler, steps=self.cfg.diffusion.inference_steps)
         out = {key: value.float().cpu() for key, value in out.items()}
         keypose = Keypose(pos=out["pos"][0].numpy().astype(np.float64), quat=out["quat"][0].numpy().astype(np.float64),
                           closedness=(out["closedness"][0].numpy() > 0.5).astype(np.float64),
@@ -190,6 +190,7 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     if n < 1:
         raise ConfigError(f"episodes={n}: expected at least 1")
     seeds = replace(cfg.eval, episodes=n).seeds()
+    prepare(cfg.runtime)  # a device that is not there is an error before any episode, for every actor
     done = {r.seed: r for r in read_episodes_csv(out_csv)} if resume and out_csv and Path(out_csv).is_file() else {}
     todo = [seed for seed in seeds if seed not in done]
 

@@ -131,8 +131,8 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
     out.mkdir(parents=True, exist_ok=True)
     device = prepare(cfg.runtime, world.local_rank)
     init_group(world, device)
-    # the ranks of one CPU split its threads between them
-    reproducible_numerics(max(1, cfg.train.num_threads // world.size) if device.type == "cpu" else cfg.train.num_threads)
+    threads = cfg.train.num_threads
+    reproducible_numerics(max(1, threads // world.size) if device.type == "cpu" else threads)  # ranks share a CPU
     torch.manual_seed(cfg.seed)
     policy = build_policy(cfg, shape).to(device)
     optimizer, scheduler = make_optimizer(policy, cfg)

@@ -21,7 +21,7 @@ def resolve_device(spec: str) -> torch.device:
         return torch.device("cpu")
     if not torch.cuda.is_available():
         raise ConfigError(f"runtime.device={spec}: this torch has no CUDA device ({torch.__version__}); "
-                          "use cpu or auto, or install a CUDA torch (docs/platform.md)")
+                          "use cpu or auto, or install a CUDA torch (docs/install.md)")
     device = torch.device(spec)
     if device.index is not None and device.index >= torch.cuda.device_count():
         raise ConfigError(f"runtime.device={spec}: only {torch.cuda.device_count()} CUDA device(s) here")
@@ -57,5 +57,5 @@ def autocast(device: torch.device, precision: str):
 
 
 def to_device(batch: dict, device: torch.device) -> dict:
-    """A batch of tensors on `device` (a no-op on the CPU); non_blocking when copying from pinned memory."""
+    """A batch of tensors on `device` (a no-op on the CPU)."""
     return {key: value.to(device, non_blocking=True) for key, value in batch.items()}

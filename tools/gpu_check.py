@@ -63,16 +63,16 @@ class SyntheticSamples:
         return self.samples[index]
 
 
-def paper_config(device: str, precision: str, iterations: int):
-    cfg = build_config("mug_in_drawer", "mindmap", 0, "paper", [
-        f"train.iterations={iterations}", f"train.val_every={iterations}", f"runtime.device={device}",
-        f"runtime.precision={precision}"])
-    return cfg
+def paper_config(device: str, precision: str, iterations: int, batch_size: int = 32):
+    return build_config("mug_in_drawer", "mindmap", 0, "paper", [
+        f"train.iterations={iterations}", f"train.val_every={iterations}", f"train.batch_size={batch_size}",
+        f"runtime.device={device}", f"runtime.precision={precision}"])
 
 
-def train_rate(device: str, precision: str, iterations: int, data: SyntheticSamples, out: Path) -> dict:
+def train_rate(device: str, precision: str, iterations: int, data: SyntheticSamples, out: Path,
+               batch_size: int) -> dict:
     """Iterations/s of train() on `data` (the last step writes the checkpoints: included)."""
-    cfg = paper_config(device, precision, iterations)
+    cfg = paper_config(device, precision, iterations, batch_size)
     shape = PolicyShape(FEATURES, 1, False, WORKSPACE)
     train(cfg, data, None, out / f"warm-{precision}", shape, progress=False)  # kernels, allocator, autotune
     summary = train(cfg, data, None, out / precision, shape, progress=False)
@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     parser.add_argument("--device", default="cuda")
     parser.add_argument("--iterations", type=int, default=40)
     parser.add_argument("--ddp-only", action="store_true", help="only the training rate (under torchrun)")
-    parser.add_argument("--quick", action="store_true", help="2 denoising steps and 2 ViT images: checks this "
+    parser.add_argument("--quick", action="store_true", help="batch 2, 2 denoising steps, 2 ViT images: checks this "
                                                              "script on a CPU in minutes, its figures mean nothing")
     args = parser.parse_args(argv)
     world = current_world()
@@ -140,7 +140,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         for precision in (("fp32",) if args.ddp_only else ("fp32", "bf16")):
-            report[f"train_{precision}"] = train_rate(args.device, precision, args.iterations, data, out)
+            report[f"train_{precision}"] = train_rate(args.device, precision, args.iterations, data, out,
+                                                      2 if args.quick else 32)
         if args.ddp_only:
             if world.is_main:
                 print(json.dumps(report))

@@ -20,4 +20,4 @@ echo "== one process on $DEVICE: training (fp32, bf16), decisions, ViT-S/14 at 4
 timeout 300 "$PY" tools/gpu_check.py --device "$DEVICE" --iterations "$ITERATIONS" $QUICK
 echo "== torchrun, $GPUS processes: training at the same global batch"
 timeout 150 "$PY" -m torch.distributed.run --standalone --nproc_per_node "$GPUS" tools/gpu_check.py \
-    --device "$DEVICE" --iterations "$ITERATIONS" --ddp-only
+    --device "$DEVICE" --iterations "$ITERATIONS" --ddp-only $QUICK

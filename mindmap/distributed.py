@@ -20,6 +20,7 @@ GROUP_TIMEOUT = datetime.timedelta(hours=2)
 
 @dataclass(frozen=True)
 class World:
+    """This process in a torchrun job: its global rank, the number of processes, its rank on this node."""
     rank: int = 0
     size: int = 1
     local_rank: int = 0
@@ -49,11 +50,6 @@ def mean_over_ranks(values: dict[str, torch.Tensor], world: World) -> dict[str, 
     stacked = torch.stack([values[n].detach().float() for n in names])
     dist.all_reduce(stacked)
     return dict(zip(names, stacked / world.size))
-
-
-def barrier(world: World) -> None:
-    if world.size > 1:
-        dist.barrier()
 
 
 def run_torchrun(nproc: int, module: str, args: list[str]) -> None:

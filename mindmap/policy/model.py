@@ -186,7 +186,8 @@ class Policy(nn.Module):
         Drawn for the global batch, so every DDP rank takes its rows of the noise one process would draw."""
         B, E = batch_size, self.num_eef
         t = torch.randint(0, self.diffusion_cfg.train_steps, (B,), generator=generator)
-        return dict(t=t, pos=torch.randn((B, E, 3), generator=generator), rot=torch.randn((B, E, 6), generator=generator))
+        pos = torch.randn((B, E, 3), generator=generator)
+        return dict(t=t, pos=pos, rot=torch.randn((B, E, 6), generator=generator))
 
     def forward(self, batch: dict, noise: dict) -> dict:
         """The training losses (forward is what DistributedDataParallel wraps)."""

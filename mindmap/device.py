@@ -36,13 +36,16 @@ def device_name(device: torch.device) -> str:
     return f"cuda:{index} ({torch.cuda.get_device_name(index)})"
 
 
-def prepare(runtime: RuntimeConfig, local_rank: int = 0) -> torch.device:
-    """The device this process computes on; under torchrun each rank takes CUDA device local_rank. TF32 matmuls
-    are allowed on CUDA (the policy is trained in fp32 or bf16 anyway; CPU numerics are untouched)."""
+def prepare(runtime: RuntimeConfig, local_rank: int = 0, processes: int = 1) -> torch.device:
+    """The device this process computes on; of `processes` torchrun ranks on a node, each takes CUDA device
+    local_rank (NCCL needs one GPU per rank). TF32 matmuls are allowed on CUDA (CPU numerics are untouched)."""
     device = resolve_device(runtime.device)
     if device.type == "cuda":
+        if processes > 1 and (device.index is not None or processes > torch.cuda.device_count()):
+            raise ConfigError(f"runtime.device={runtime.device} with {processes} training processes: use cuda and at "
+                              f"most one process per GPU ({torch.cuda.device_count()} here)")
         if device.index is None:
-            device = torch.device("cuda", local_rank % torch.cuda.device_count())
+            device = torch.device("cuda", local_rank)
         torch.cuda.set_device(device)
         torch.backends.cuda.matmul.allow_tf32 = True
         torch.backends.cudnn.allow_tf32 = True

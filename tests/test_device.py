@@ -6,7 +6,7 @@ import torch
 
 from mindmap.cache import STAGE_DEPENDENCIES, stage_hash
 from mindmap.config import ConfigError, RuntimeConfig
-from mindmap.device import autocast, device_name, resolve_device
+from mindmap.device import autocast, device_name, prepare, resolve_device
 from mindmap.evaluate import main as evaluate_main
 from mindmap.variants import build_config
 
@@ -44,3 +44,12 @@ def test_autocast_is_off_at_fp32_and_bf16_when_asked():
         assert (x @ x).dtype == torch.float32
     with autocast(torch.device("cpu"), "bf16"):
         assert (x @ x).dtype == torch.bfloat16
+
+
+def test_several_training_processes_need_one_gpu_each(monkeypatch):
+    """Checked before any CUDA call, so a CPU machine can test it with CUDA pretended."""
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    for device in ("cuda", "cuda:0"):
+        with pytest.raises(ConfigError, match="at most one process per GPU \\(1 here\\)"):
+            prepare(RuntimeConfig(device=device), 0, 2)

@@ -128,8 +128,8 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
     if bs % world.size:
         raise ConfigError(f"train.batch_size={bs}: expected a multiple of the {world.size} training processes")
     share = bs // world.size
+    device = prepare(cfg.runtime, world.local_rank, world.size)
     out.mkdir(parents=True, exist_ok=True)
-    device = prepare(cfg.runtime, world.local_rank)
     init_group(world, device)
     threads = cfg.train.num_threads
     reproducible_numerics(max(1, threads // world.size) if device.type == "cpu" else threads)  # ranks share a CPU
@@ -250,6 +250,7 @@ def train_on(cfg: ExperimentConfig, data_dir: Path, out: Path, progress: bool = 
 
 def launch(cfg: ExperimentConfig, data_dir: Path, out: Path) -> dict:
     """train_on in cfg.runtime.nproc_per_node processes under torchrun; returns rank 0's summary."""
+    prepare(cfg.runtime, 0, cfg.runtime.nproc_per_node)  # a device the ranks cannot share fails here, by name
     request = out / "train_request.json"  # the config as the ranks read it (a command line would be too long)
     atomic_write_text(request, to_json(cfg))
     (out / SUMMARY).unlink(missing_ok=True)

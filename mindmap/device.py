@@ -1,4 +1,5 @@
-"""The compute device of a run (runtime.device) and its precision: resolved once, named in every record.
+"""The compute device of a run (runtime.device) and its precision: resolved by each stage that computes, named in
+every record.
 
 Host-device copies happen at stage boundaries only: a training batch once per step, a decision's tokens once per
 decision, a VFM chunk once per call. The TSDF is open3d's CPU volume on every device.
@@ -12,13 +13,15 @@ import torch
 from mindmap.config import RuntimeConfig
 from mindmap.errors import ConfigError
 
+CPU = torch.device("cpu")  # the default of every function that takes a device
+
 
 def resolve_device(spec: str) -> torch.device:
     """runtime.device -> a torch.device: auto is cuda when CUDA is available, else cpu; cuda:N must exist."""
     if spec == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        return torch.device("cuda") if torch.cuda.is_available() else CPU
     if spec == "cpu":
-        return torch.device("cpu")
+        return CPU
     if not torch.cuda.is_available():
         raise ConfigError(f"runtime.device={spec}: this torch has no CUDA device ({torch.__version__}); "
                           "use cpu or auto, or install a CUDA torch (docs/install.md)")

@@ -147,12 +147,13 @@ def run_experiment(cfg: ExperimentConfig, root: Path, progress: bool = True) -> 
     stages = provenance(cfg, root, evaluation)
     write_json(stage_dir(cfg, root, "eval") / PROVENANCE, stages)
     train_time = sum(stage["wall_s"] or 0.0 for stage in stages["train"])
-    trained = read_done(stage_dir(cfg, root, "train"))
-    device = trained.get("device", RUNTIME_DEFAULTS["device"])  # markers from before devices were recorded: cpu
-    evaluated = evaluation.get("device", RUNTIME_DEFAULTS["device"])
+    # DONE markers from before these were recorded: what every such run was (cpu, one process)
+    trained = {**RUNTIME_DEFAULTS, **read_done(stage_dir(cfg, root, "train"))}
+    evaluated = {**RUNTIME_DEFAULTS, **evaluation}
+    device = trained["device"]
     return run_row(cfg.task.name, cfg.variant, cfg.seed, split=cfg.eval.split, episodes=evaluation["episodes"],
-                   device=device if evaluated == device else f"{device}, eval on {evaluated}",
-                   world_size=trained.get("world_size", 1), eval_workers=evaluation.get("eval_workers", 1),
+                   device=device if evaluated["device"] == device else f"{device}, eval on {evaluated['device']}",
+                   world_size=trained["world_size"], eval_workers=evaluated["eval_workers"],
                    successes=evaluation["successes"], train_time_s=round(train_time, 1),
                    eval_time_s=round(evaluation["wall_s"], 1), config_hash=stage_hash(cfg, "eval"),
                    # the commit the evaluation ran on, also when another sweep reuses the cached run

@@ -9,11 +9,10 @@ import torch
 import torch.nn.functional as F
 
 from mindmap.config import FeaturesConfig
-from mindmap.device import autocast
+from mindmap.device import CPU, autocast
 from mindmap.images import check_rgb
 from mindmap.registry import EXTRACTORS
 
-CPU = torch.device("cpu")
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 

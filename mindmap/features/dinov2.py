@@ -21,6 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from mindmap.config import FeaturesConfig
+from mindmap.device import CPU
 from mindmap.errors import MissingDependencyError
 from mindmap.features.base import FeatureExtractor, to_input_tensor
 from mindmap.registry import EXTRACTORS
@@ -182,7 +183,7 @@ def load_state_dict() -> dict[str, torch.Tensor]:
 _MODELS: dict[torch.device, ViTS14] = {}
 
 
-def load_model(device: torch.device = torch.device("cpu")) -> ViTS14:
+def load_model(device: torch.device = CPU) -> ViTS14:
     """The frozen, eval-mode backbone on `device`; built once per process and device, shared by all extractors."""
     if device not in _MODELS:
         model = ViTS14()
@@ -199,7 +200,7 @@ class ImgFocusViTS14Extractor(FeatureExtractor):
 
     name, stride, dim = "dinov2_vits14", PATCH, DIM
 
-    def __init__(self, cfg: FeaturesConfig, device: torch.device = torch.device("cpu"), precision: str = "fp32"):
+    def __init__(self, cfg: FeaturesConfig, device: torch.device = CPU, precision: str = "fp32"):
         super().__init__(cfg, device, precision)
         self.model = load_model(self.device)
 

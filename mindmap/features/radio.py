@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from mindmap.config import FeaturesConfig
+from mindmap.device import CPU
 from mindmap.features.base import FeatureExtractor, to_input_tensor
 from mindmap.registry import EXTRACTORS
 
@@ -51,7 +52,7 @@ class RadioExtractor(FeatureExtractor):
 
     name, stride, dim = "radio", 16, 768
 
-    def __init__(self, cfg: FeaturesConfig, device: torch.device = torch.device("cpu"), precision: str = "fp32"):
+    def __init__(self, cfg: FeaturesConfig, device: torch.device = CPU, precision: str = "fp32"):
         super().__init__(cfg, device, precision)
         if not online():
             raise RuntimeError(f"features.extractor=radio loads AM-RADIO from torch.hub ({HUB_REPO}) "

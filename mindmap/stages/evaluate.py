@@ -21,7 +21,7 @@ from mindmap.config import ConfigError, ExperimentConfig, RuntimeConfig
 from mindmap.config_io import apply_overrides, from_json, load_config, to_json
 from mindmap.data.tokens import TokenBuilder, keypose_arrays
 from mindmap.decision_server import RemoteExtractor, RemotePolicy, serve, worker_loop
-from mindmap.device import autocast, prepare, to_device
+from mindmap.device import CPU, autocast, prepare, to_device
 from mindmap.features import make_extractor
 from mindmap.features.pca import PCA
 from mindmap.policy.checkpoint import load_policy
@@ -80,7 +80,7 @@ class PolicyActor:
     """
 
     def __init__(self, env, cfg: ExperimentConfig, policy, pca=None, extractor=None,
-                 device: torch.device = torch.device("cpu")):
+                 device: torch.device = CPU):
         self.env, self.cfg, self.policy, self.device = env, cfg, policy, device
         self.tokens = TokenBuilder(cfg, env.spec, pca, extractor)
         self.generator = torch.Generator()

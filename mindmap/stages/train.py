@@ -32,7 +32,7 @@ from mindmap.config import ConfigError, ExperimentConfig
 from mindmap.config_io import from_dict, load_config, save_config, to_dict, to_json
 from mindmap.data.dataset import KeyposeDataset, load_meta
 from mindmap.data.sample import PolicyShape
-from mindmap.device import autocast, device_name, prepare, to_device
+from mindmap.device import CPU, autocast, device_name, prepare, to_device
 from mindmap.distributed import current_world, init_group, mean_over_ranks, run_torchrun
 from mindmap.policy.checkpoint import build_policy, load_checkpoint, save_checkpoint
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
@@ -81,7 +81,7 @@ def _restore_rng(state: dict, noise_gen: torch.Generator) -> None:
 
 
 @torch.no_grad()
-def validate(policy: Policy, dataset, batch_size: int, seed: int, device: torch.device = torch.device("cpu"),
+def validate(policy: Policy, dataset, batch_size: int, seed: int, device: torch.device = CPU,
              precision: str = "fp32") -> float:
     """Mean total loss over `dataset` with fixed noise, so values compare across iterations."""
     if dataset is None or len(dataset) == 0:

@@ -188,6 +188,14 @@ def run_job(job: tuple[str, str, tuple[str, ...]]) -> dict:
     return run_experiment(from_json(cfg_json), Path(root))
 
 
+def prepare_job(job: tuple[str, str]) -> str:
+    """Launcher entry point of a data job (sweep on Slurm with data.* resources): (config JSON, cache root) ->
+    the run's dataset directory, its demos made first; the run's own job then finds both finished."""
+    cfg_json, root = job
+    loaded_commit()
+    return str(dataset_stage(from_json(cfg_json), Path(root)))
+
+
 def failed_row(cfg: ExperimentConfig, error: BaseException) -> dict:
     return run_row(cfg.task.name, cfg.variant, cfg.seed, split=cfg.eval.split, config_hash=stage_hash(cfg, "eval"),
                    git_commit=loaded_commit(), error=error)

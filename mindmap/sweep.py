@@ -9,6 +9,12 @@ A sweep definition is a JSON file in experiments/ (or any path): {"variants", "t
 Finished runs are rows in <out>/runs.csv (their per-episode rows in <out>/episodes/); a resumed sweep skips them.
 With --reuse-from DIR, a run that DIR/runs.csv finished with the same config hash is copied (row and episodes)
 instead of rerun; no other directory is ever read for rows.
+
+On Slurm, --detach submits and returns; the same command again, or
+
+    python -m mindmap.sweep collect --out DIR [--wait]
+
+writes the rows of the jobs that have ended, without submitting anything twice.
 """
 from __future__ import annotations
 
@@ -21,7 +27,7 @@ from mindmap.cli import add_config_arguments, add_runtime_arguments, add_warm_st
 from mindmap.config_io import to_json
 from mindmap.errors import ConfigError
 from mindmap.sweeps.definition import load_sweep, plan_runs
-from mindmap.sweeps.execute import execute
+from mindmap.sweeps.execute import collect, execute
 from mindmap.sweeps.launchers import make_launcher
 from mindmap.sweeps.warm_start import stage_schedule, training_stages
 
@@ -46,8 +52,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--launcher", default="local", help="local | slurm (default local)")
     parser.add_argument("--jobs", type=int, default=1, help="runs at a time (local processes or slurm array parallelism)")
     parser.add_argument("--launcher-opt", dest="launcher_options", action="append", default=[], metavar="KEY=VALUE",
-                        help="slurm launcher option, repeatable: partition, timeout_min, cpus_per_task, "
-                             "gpus_per_node, mem_gb, folder, cluster=local")
+                        help="slurm launcher option, repeatable: partition, account, qos, constraint, "
+                             "timeout_min, cpus_per_task, gpus_per_node, mem_gb (each also as data.KEY for demos "
+                             "and dataset, or policy.KEY for train and evaluate), folder, cluster=local")
+    parser.add_argument("--detach", action="store_true",
+                        help="slurm: submit and return; gather rows later with `collect --out DIR` or this command")
     add_warm_start_argument(parser, "each run")
     parser.add_argument("--allow-dirty", action="store_true",
                         help="write into a published table (under the repository's results/) although tracked code "
@@ -56,8 +65,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def build_collect_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m mindmap.sweep collect",
+                                     description="Write the runs.csv rows of a sweep's Slurm jobs that have ended "
+                                                 "(DIR/submitted/ names them); submits nothing.")
+    parser.add_argument("--out", type=Path, required=True, help="the sweep's results directory")
+    parser.add_argument("--wait", action="store_true", help="wait until every submitted job has ended")
+    return parser
+
+
+def check_gpu_request(configs, launcher) -> None:
+    """Training under torchrun on CUDA needs as many GPUs in its job as processes: say so before submitting."""
+    options = getattr(launcher, "options", {}).get("policy")
+    for cfg in configs if options else ():
+        nproc, device = cfg.runtime.nproc_per_node, cfg.runtime.device
+        if nproc > 1 and device != "cpu" and options.gpus_per_node < nproc:
+            raise ConfigError(f"--nproc-per-node {nproc} with --device {device} trains on {nproc} GPUs, but each "
+                              f"job asks for gpus_per_node={options.gpus_per_node}: pass --launcher-opt "
+                              f"policy.gpus_per_node={nproc} (or gpus_per_node={nproc}), or --device cpu")
+
+
 @entry_point
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["collect"]:
+        args = build_collect_parser().parse_args(argv[1:])
+        return collect(args.out, wait=args.wait)
     args = build_parser().parse_args(argv)
     load_imports(args)
     sweep = load_sweep(args.sweep)
@@ -69,9 +102,13 @@ def main(argv: list[str] | None = None) -> int:
         planned.append(last)
     configs = planned
     try:  # a bad launcher option fails here, also in a dry run, before anything is written
-        launcher = make_launcher(args.launcher, jobs=args.jobs, options=args.launcher_options)
+        launcher = make_launcher(args.launcher, jobs=args.jobs, options=args.launcher_options, cache=args.cache)
     except ValueError as err:
         raise ConfigError(str(err)) from None
+    if args.detach and not getattr(launcher, "tracks_jobs", False):
+        raise ConfigError("--detach leaves jobs running after this command returns, which only a Slurm cluster "
+                          "does: use it with --launcher slurm (not cluster=local)")
+    check_gpu_request(configs, launcher)
     for directory in args.reuse_from:
         if not (directory / "runs.csv").is_file():
             raise ConfigError(f"--reuse-from {directory}: no runs.csv there; expected a sweep's results directory")

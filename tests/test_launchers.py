@@ -54,7 +54,7 @@ def test_slurm_options_map_to_submitit_parameters():
                       "slurm_partition": "gpu"}
     with pytest.raises(ValueError, match="mem_gb=0; expected an integer >= 1"):
         SlurmOptions(mem_gb=0)
-    with pytest.raises(ValueError, match=r"unknown options \['partitoin'\]"):
+    with pytest.raises(ValueError, match=r"unknown option 'partitoin'"):
         SlurmLauncher(partitoin="gpu")
     with pytest.raises(ValueError, match="cluster='pbs'"):
         SlurmLauncher(cluster="pbs")
@@ -85,11 +85,28 @@ def test_make_launcher_from_cli_options():
     local = make_launcher("local", jobs=3)
     assert isinstance(local, LocalLauncher) and local.jobs == 3
     slurm = make_launcher("slurm", jobs=4, options=["partition=gpu", "timeout_min=90", "cluster=local"])
-    assert slurm.options.partition == "gpu" and slurm.options.timeout_min == 90 and slurm.array_parallelism == 4
+    policy = slurm.options["policy"]
+    assert policy.partition == "gpu" and policy.timeout_min == 90 and slurm.array_parallelism == 4
     with pytest.raises(ValueError, match="timeout_min=soon.*expected int"):
         make_launcher("slurm", options=["timeout_min=soon"])
     with pytest.raises(ValueError, match="KEY one of folder"):
         make_launcher("slurm", options=["qos"])
+    with pytest.raises(ValueError, match="gpus=1.*gpus_per_node.*data.KEY"):  # a misspelt key, with the known ones
+        make_launcher("slurm", options=["gpus=1"])
+    with pytest.raises(ValueError, match="'data.folder=x'"):  # only resources differ per group
+        make_launcher("slurm", options=["data.folder=x"])
+    assert slurm.folder == str(Path("runs").resolve() / "submitit")  # submitit names its files by job id inside
+
+
+def test_per_group_resources_split_a_run_into_a_data_and_a_policy_job():
+    from mindmap.sweeps.launchers import make_launcher
+    same = make_launcher("slurm", options=["gpus_per_node=1", "account=lab"])
+    assert not same.split_stages and same.options["data"] == same.options["policy"]
+    assert same.options["data"].executor_parameters()["slurm_account"] == "lab"
+    split = make_launcher("slurm", options=["gpus_per_node=1", "data.gpus_per_node=0", "data.cpus_per_task=16"])
+    assert split.split_stages
+    assert (split.options["data"].gpus_per_node, split.options["data"].cpus_per_task) == (0, 16)
+    assert (split.options["policy"].gpus_per_node, split.options["policy"].cpus_per_task) == (1, 2)
     with pytest.raises(ValueError, match="takes no options"):
         make_launcher("local", options=["mem_gb=4"])
 
@@ -115,3 +132,50 @@ def test_an_exception_that_cannot_travel_comes_back_as_job_error():
     from mindmap.sweeps.launchers import JobError
     [(job, error)] = list(LocalLauncher(jobs=2).run(raise_unrebuildable, [7]))
     assert job == 7 and isinstance(error, JobError) and "NeedsTwoArgs: 7-x" in str(error)
+
+
+class FakeJob:
+    def __init__(self, job_id):
+        self.job_id = job_id
+
+
+class FakeCluster:
+    """A launcher with job ids whose jobs end as `ended` says ({job id: outcome}); the rest stay running."""
+    tracks_jobs, split_stages, folder = True, False, "/submitit"
+
+    def __init__(self, ended=None, first_id=0):
+        self.ended, self.submitted, self.first_id = dict(ended or {}), [], first_id
+
+    def submit(self, fn, jobs, group="policy", after=()):
+        self.submitted += jobs
+        return [self.attach(str(self.first_id + i)) for i in range(len(jobs))]
+
+    def attach(self, job_id, folder=None):
+        return FakeJob(job_id)
+
+    def wait(self, handles, block=True, cancel_on_close=True):
+        for key, job in list(handles.items()):
+            if job.job_id in self.ended:
+                yield key, self.ended[job.job_id]
+
+
+def test_a_sweep_follows_its_submitted_jobs_and_submits_only_what_failed(tmp_path):
+    from mindmap.config_io import to_json
+    from mindmap.sweeps import ledger
+    from mindmap.sweeps.execute import cluster_outcomes
+    from mindmap.sweeps.launchers import SlurmJobError
+    from mindmap.variants import build_config
+    job = (to_json(build_config("cube_stacking", preset="smoke")), str(tmp_path / "cache"), ())
+    run = lambda launcher, detach: list(cluster_outcomes(launcher, [job], tmp_path, {"name": "s"}, tmp_path, detach))  # noqa: E731
+    first = FakeCluster()
+    assert run(first, detach=True) == [] and len(first.submitted) == 1  # detached: submitted, nothing waited for
+    (entry,) = ledger.submissions(tmp_path)
+    assert entry.job_id == "0" and entry.config == job[0] and entry.cache == str(tmp_path.resolve())
+    running = FakeCluster()
+    assert run(running, detach=True) == [] and running.submitted == []  # still running: followed, not resubmitted
+    cancelled = SlurmJobError("slurm job 0 ended CANCELLED by 0 without a result")
+    again = FakeCluster(ended={"0": cancelled}, first_id=1)
+    assert run(again, detach=True) == [(job[0], cancelled)]  # the failure is recorded,
+    assert len(again.submitted) == 1 and ledger.submissions(tmp_path)[0].job_id == "1"  # and the run submitted anew
+    finished = FakeCluster(ended={"1": {"status": "ok"}})
+    assert run(finished, detach=False) == [(job[0], {"status": "ok"})] and finished.submitted == []

@@ -1,8 +1,9 @@
 """Print the README's quick-start commands, one per line, so CI runs exactly what a newcomer is told to run.
 
-    python3 tools/readme_commands.py [README.md]
+    python3 tools/readme_commands.py [README.md [MARKER]]
 
-They are the lines of the first ```bash block after the "<!-- quick start" marker. Exit 2 when there is none.
+They are the lines of the first ```bash block after the "<!-- quick start" marker (or "<!-- MARKER", e.g.
+"on slurm" for the Slurm section's). Exit 2 when there is none.
 """
 import sys
 from pathlib import Path
@@ -10,9 +11,9 @@ from pathlib import Path
 MARKER = "<!-- quick start"
 
 
-def quick_start_commands(text: str) -> list[str]:
+def quick_start_commands(text: str, marker: str = MARKER) -> list[str]:
     lines = text.splitlines()
-    start = next((i for i, line in enumerate(lines) if line.startswith(MARKER)), None)
+    start = next((i for i, line in enumerate(lines) if line.startswith(marker)), None)
     if start is None:
         return []
     fence = next((i for i in range(start + 1, len(lines)) if lines[i].strip() == "```bash"), None)
@@ -29,8 +30,9 @@ def quick_start_commands(text: str) -> list[str]:
 
 if __name__ == "__main__":
     readme = Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).resolve().parent.parent / "README.md")
-    found = quick_start_commands(readme.read_text(encoding="utf-8"))
+    marker = f"<!-- {sys.argv[2]}" if len(sys.argv) > 2 else MARKER
+    found = quick_start_commands(readme.read_text(encoding="utf-8"), marker)
     if not found:
-        print(f"error: {readme}: no ```bash block after a '{MARKER}' line", file=sys.stderr)
+        print(f"error: {readme}: no ```bash block after a '{marker}' line", file=sys.stderr)
         sys.exit(2)
     print("\n".join(found))

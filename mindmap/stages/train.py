@@ -176,7 +176,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
     writer = csv.DictWriter(log_file, LOG_FIELDS, lineterminator="\n")  # the line ends atomic_write_csv uses
     if world.is_main and log_file.tell() == 0:
         writer.writeheader()
-    losses, val, ran = {}, float("nan"), 0
+    losses, val, ran, resumed_at = {}, float("nan"), 0, iteration
     bar = tqdm(total=total_iters, initial=iteration, dynamic_ncols=True, desc="train",
                disable=not (world.is_main and console.show_progress(progress)))
     policy.train()
@@ -220,6 +220,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
                 final_train_loss=losses["total"].item() if losses else float("nan"),
                 final_val_loss=val, seconds=seconds, it_per_s=ran / seconds if seconds > 0 else float("nan"),
                 total_seconds=elapsed_before + seconds,  # with the attempts before a resume
+                resumed_at=resumed_at,  # the iteration of last.pt this attempt resumed from (0: a fresh start)
                 num_parameters=parameter_count(policy))
 
 

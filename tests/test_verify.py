@@ -1,35 +1,35 @@
 """The published tables follow from their evidence (python -m mindmap.results verify), and the check can fail."""
+import json
 import shutil
 from pathlib import Path
 
 import pytest
 
+from mindmap.report.paper import SUPERSEDED
 from mindmap.report.verify import verify
 from mindmap.results import main
 
 ROOT = Path(__file__).resolve().parent.parent
 PUBLISHED = [ROOT / "results" / "paper", ROOT / "results" / "ablations"]
-# Runs published before per-episode records were archived, to be re-evaluated from their exact configs: the only
-# problems allowed in the committed results (remove a name once its episodes are published).
-WITHOUT_EPISODES = {
-    "paper/mug_in_drawer-privileged_camera-s0-b5c518d9553a", "paper/mug_in_drawer-privileged_camera-s1-00a6e30c1f4f",
-    "ablations/mug_in_drawer-recon_only-s0-321766cef337", "ablations/mug_in_drawer-no_vfm-s0-37cad7cfe3d1", "ablations/mug_in_drawer-feature_blending-s0-9cb31a8a2f44",
-}
 
 
 def test_the_committed_tables_follow_from_their_episodes():
-    problems = verify(PUBLISHED)
-    assert {p.split(":")[0] for p in problems if ": no episodes" in p} <= WITHOUT_EPISODES
-    assert [p for p in problems if ": no episodes" not in p] == []
+    assert verify(PUBLISHED) == []  # every row with its episodes, since 2026-12-21
 
 
 @pytest.fixture
 def copy(tmp_path):
-    """results/paper, results/ablations and paper_comparison.md, copied to edit."""
+    """results/paper, results/ablations, the superseded rows the comparison shows and paper_comparison.md, copied to
+    edit: as committed, they verify (under a folder named results/, which the comparison names its sources by)."""
+    root = tmp_path / "results"
     for directory in PUBLISHED:
-        shutil.copytree(directory, tmp_path / directory.name, ignore=shutil.ignore_patterns("*.png"))
-    shutil.copy(ROOT / "results" / "paper_comparison.md", tmp_path)
-    return tmp_path
+        shutil.copytree(directory, root / directory.name, ignore=shutil.ignore_patterns("*.png"))
+    for sweep in SUPERSEDED:
+        (root / sweep).mkdir()
+        shutil.copy(ROOT / "results" / sweep / "runs.csv", root / sweep)
+    shutil.copy(ROOT / "results" / "paper_comparison.md", root)
+    assert verify([root / directory.name for directory in PUBLISHED]) == []
+    return root
 
 
 def test_a_table_edited_by_hand_fails(copy):
@@ -57,3 +57,17 @@ def test_a_row_that_disagrees_with_its_episodes_or_the_protocol_fails(copy):
 
 def test_verify_names_a_directory_without_runs(tmp_path):
     assert main(["verify", str(tmp_path)]) == 2
+
+
+def test_where_a_run_computed_is_not_a_config_difference(copy):
+    """runtime is in no stage hash: a seed evaluated on a GPU with workers belongs to its cell as much as a CPU one."""
+    config = next((copy / "ablations" / "episodes").glob("mug_in_drawer-recon_only-s1-*/config.json"))
+    text = config.read_text()
+    assert '"runtime"' not in text or '"device": "auto"' in text  # made before the section existed, or with auto
+    data = json.loads(text)
+    data["runtime"] = {"device": "cuda", "precision": "bf16", "nproc_per_node": 4, "eval_workers": 8}
+    config.write_text(json.dumps(data))
+    assert verify([copy / "paper", copy / "ablations"]) == []
+    data["eval"]["max_steps"] += 1  # anything else is another experiment
+    config.write_text(json.dumps(data))
+    assert any("mug_in_drawer-recon_only-s1" in p for p in verify([copy / "ablations"]))

@@ -13,6 +13,7 @@ from pathlib import Path
 from mindmap.atomic import atomic_write_text
 from mindmap.report import aggregate, read_runs, task_title
 from mindmap.report.stats import seed_difference
+from mindmap.sweeps.definition import table_order
 
 BASELINE = "mindmap"
 
@@ -31,7 +32,8 @@ def seed_tests_markdown(result_dirs: list[Path]) -> str:
              "p from Welch's t-test on the per-seed success rates (two-sided; with 3 seeds per cell it has 2-4 degrees",
              "of freedom, so only large, consistent differences reach p < 0.05). Written by tools/seed_tests.py.", ""]
     for directory in result_dirs:
-        table = aggregate(read_runs(directory / "runs.csv"))
+        rows = read_runs(directory / "runs.csv")
+        table = aggregate(rows, *table_order(directory, rows))  # the order of its table.md, not of its rows
         lines += [f"## {directory.name}", "", "| variant | task | seeds (successes/episodes) | mindmap seeds | "
                   "difference | 95 % interval | Welch p |", "|---|---|---|---|---|---|---|"]
         for variant in [v for v in table.variants if v != BASELINE]:
@@ -47,7 +49,8 @@ def seed_tests_markdown(result_dirs: list[Path]) -> str:
                 lo, hi = test["interval"]
                 counts = " / ".join(f"{s}/{n}" for s, n in mine[0]) if len(mine) == 1 else "–"
                 base_counts = " / ".join(f"{s}/{n}" for s, n in theirs[0]) if len(theirs) == 1 else "–"
-                lines.append(f"| {variant} | {name} | {counts} | {base_counts} | {100 * test['difference']:+.0f} | "
+                points = round(100 * test["difference"], 9)  # the order tasks are summed in must not tip a half point
+                lines.append(f"| {variant} | {name} | {counts} | {base_counts} | {points:+.0f} | "
                              f"{100 * lo:+.0f} to {100 * hi:+.0f} | {p_text(test['welch_p'])} |")
         lines.append("")
     return "\n".join(lines)

@@ -10,6 +10,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from mindmap.cache import run_dir_name, stage_hash
+from mindmap.config import RuntimeConfig
 from mindmap.config_io import load_config, to_dict
 from mindmap.errors import ConfigError
 from mindmap.registry import RegistryError
@@ -33,9 +34,9 @@ def protocol_config(row: dict):
 
 
 def _without_seed(cfg) -> dict:
-    """The config with what differs between seeds of one cell by design removed: the seed, and the earlier stage's
-    directory (named by seed and hash)."""
-    return to_dict(replace(cfg, seed=0, train=replace(cfg.train, init_from="")))
+    """The config with what differs between seeds of one cell by design removed: the seed, the earlier stage's
+    directory (named by seed and hash), and where it ran (runtime, in no stage hash: cpu where it resolved auto)."""
+    return to_dict(replace(cfg, seed=0, train=replace(cfg.train, init_from=""), runtime=RuntimeConfig()))
 
 
 def check_rows(directory: Path) -> list[str]:

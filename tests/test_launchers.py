@@ -179,3 +179,14 @@ def test_a_sweep_follows_its_submitted_jobs_and_submits_only_what_failed(tmp_pat
     assert len(again.submitted) == 1 and ledger.submissions(tmp_path)[0].job_id == "1"  # and the run submitted anew
     finished = FakeCluster(ended={"1": {"status": "ok"}})
     assert run(finished, detach=False) == [(job[0], {"status": "ok"})] and finished.submitted == []
+
+
+def test_the_sweep_checks_gpu_requests_and_detach_before_submitting(capsys):
+    from mindmap.sweep import main
+    dry = ["ablations", "--preset", "smoke", "--dry-run", "--launcher", "slurm"]
+    assert main(dry + ["--nproc-per-node", "2", "--device", "cuda"]) == 2  # torchrun on 2 GPUs, a job with none
+    assert "policy.gpus_per_node=2" in capsys.readouterr().err
+    assert main(dry + ["--nproc-per-node", "2", "--device", "cuda", "--launcher-opt", "policy.gpus_per_node=2"]) == 0
+    assert main(dry + ["--nproc-per-node", "2", "--device", "cpu"]) == 0  # gloo ranks need no GPU
+    assert main(["ablations", "--preset", "smoke", "--dry-run", "--detach"]) == 2  # local jobs end with the driver
+    assert "--detach" in capsys.readouterr().err

@@ -178,14 +178,14 @@ class SlurmLauncher:
         (submitit's LocalExecutor: every job at once, for testing the whole path without a cluster);
         None lets submitit pick (Slurm when available, else local).
     array_parallelism: at most this many array tasks run at once on the cluster.
-    poll_s: seconds between completion checks (one sacct call each).
+    poll_s: seconds between completion checks (one sacct call each on Slurm); default 30 on a cluster, 1 locally.
     extra_parameters: more update_parameters keys, e.g. {"slurm_exclude": "node3"}.
     The remaining keyword arguments are SlurmOptions fields for every job, or, prefixed "data." or "policy.",
     for one group of stages only (e.g. policy.gpus_per_node=1): a run then becomes a data job and a policy job.
     """
 
     def __init__(self, folder: str | Path = "runs/submitit", cluster: str | None = "slurm",
-                 array_parallelism: int = 64, poll_s: float = 30.0, extra_parameters: dict | None = None,
+                 array_parallelism: int = 64, poll_s: float | None = None, extra_parameters: dict | None = None,
                  name: str = "mindmap", **options):
         if cluster not in (None, "slurm", "local"):
             raise ValueError(f"slurm launcher: cluster={cluster!r}; expected None, 'slurm' or 'local'")
@@ -200,7 +200,8 @@ class SlurmLauncher:
         self.split_stages = any(groups.values())  # a separate data job only when its resources differ
         self.options = {group: SlurmOptions(**{**common, **groups[group]}) for group in STAGE_GROUPS}
         self.folder, self.cluster, self.name = str(folder), cluster, name
-        self.array_parallelism, self.poll_s = array_parallelism, poll_s
+        self.array_parallelism = array_parallelism
+        self.poll_s = poll_s if poll_s is not None else (1.0 if cluster == "local" else 30.0)
         self.extra_parameters = dict(extra_parameters or {})
 
     @property

@@ -63,11 +63,10 @@ def new_cache(root: Path, shared_demos) -> Path:
     return root / "cache"
 
 
-def sweep(root: Path, *args, command="ablations"):
-    cmd = [sys.executable, "-m", "mindmap.sweep", command, "--tasks", "cube_stacking", "--cache", str(root / "cache"),
-           "--out", str(root / "out"), *RUN, *args]
-    result = subprocess.run(cmd, capture_output=True, text=True, cwd=root, timeout=600)
-    return result
+def sweep(root: Path, *args):
+    cmd = [sys.executable, "-m", "mindmap.sweep", "ablations", "--tasks", "cube_stacking",
+           "--cache", str(root / "cache"), "--out", str(root / "out"), *RUN, *args]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=root, timeout=600)
 
 
 def collect(root: Path, *args):

@@ -45,13 +45,13 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args,
                            out, args.cache)
     console.info(f"{sweep['name']}: {len(configs)} runs, {len(configs) - len(todo)} already finished, "
                  f"{len(todo)} to do")
-    by_json = {to_json(c): c for c in todo}
-    jobs = [(cfg_json, str(args.cache), earlier[cfg_json]) for cfg_json in by_json]
+    runs = {to_json(c): (c, args.cache) for c in todo}
+    jobs = [(cfg_json, str(args.cache), earlier[cfg_json]) for cfg_json in runs]
     if hasattr(launcher, "submit"):  # a cluster: jobs have ids, may outlive this process, and can run detached
         outcomes = cluster_outcomes(launcher, jobs, out, sweep, args.cache, args.detach)
     else:
         outcomes = ((job[0], outcome) for job, outcome in launcher.run(pipeline.run_job, jobs))
-    failures = record_outcomes(outcomes, by_json, out, args.cache, len(todo))
+    failures = record_outcomes(outcomes, runs, out)
     # the table covers the whole sweep definition, so a run restricted by --variants/--tasks does not hide earlier rows
     write_outputs(csv_path, *table_order(sweep, read_runs(csv_path)))
     if failures:
@@ -83,12 +83,12 @@ def record_outcome(cfg: ExperimentConfig, outcome, out: Path, cache: Path) -> di
     return row
 
 
-def record_outcomes(outcomes: Iterator, by_json: dict[str, ExperimentConfig], out: Path, cache: Path,
-                    total: int) -> list[dict]:
-    """Record (config JSON, outcome) pairs as they come, with progress; returns the failed rows (also printed)."""
-    failures, start = [], time.time()
+def record_outcomes(outcomes: Iterator, runs: dict[str, tuple[ExperimentConfig, Path]], out: Path) -> list[dict]:
+    """Record (config JSON, outcome) pairs as they come, runs[config JSON] naming the run's config and stage cache,
+    with progress; returns the failed rows (also printed)."""
+    failures, start, total = [], time.time(), len(runs)
     for index, (cfg_json, outcome) in enumerate(outcomes, 1):
-        cfg = by_json[cfg_json]
+        cfg, cache = runs[cfg_json]
         row = record_outcome(cfg, outcome, out, cache)
         if row["status"] != "ok":
             failures.append(row)
@@ -171,16 +171,10 @@ def collect(out: Path, wait: bool = False) -> int:
             continue
         runs[submission.config] = (cfg, Path(submission.cache))
         handles[submission.config] = launcher.attach(submission.job_id, submission.folder)
-    failed = 0
-    for cfg_json, outcome in launcher.wait(handles, block=wait, cancel_on_close=False):
-        cfg, cache = runs[cfg_json]
-        row = record_outcome(cfg, outcome, out, cache)
-        failed += row["status"] != "ok"
-        console.info(f"{cfg.task.name} {cfg.variant} seed={cfg.seed}: {row['status']} "
-                     f"success={row['success_rate']} {row['error']}")
+    failures = record_outcomes(launcher.wait(handles, block=wait, cancel_on_close=False), runs, out)
     write_outputs(out / "runs.csv", *table_order(submitted[-1].sweep, read_runs(out / "runs.csv")))
     waiting = ledger.submissions(out)
     for submission in waiting:
         print(f"  {submission.run}: job {submission.job_id} {handles[submission.config].state}")
     print(f"{out}: {len(handles) - len(waiting)} run(s) collected, {len(waiting)} still queued or running")
-    return 1 if failed else 0
+    return 1 if failures else 0

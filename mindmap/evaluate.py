@@ -2,6 +2,7 @@
 
     python -m mindmap.evaluate --task cube_stacking --checkpoint runs/train/<dir> --episodes 50
     python -m mindmap.evaluate --task cube_stacking --actor expert --episodes 20 --preset smoke
+    python -m mindmap.evaluate --checkpoint pretrained/mug_in_drawer-mindmap-s0 --episodes 1 --record runs/recordings
 
 Actors: `policy` (a checkpoint), `expert` (the scripted expert, checks the harness and the task),
 `idle` (holds the start pose: a no-memory sanity baseline that must score 0).
@@ -27,6 +28,9 @@ def main(argv=None) -> int:
     parser.add_argument("--actor", default="policy", choices=ACTORS)
     parser.add_argument("--episodes", type=int, help="episodes (default eval.episodes)")
     parser.add_argument("--out", type=Path, help="per-episode CSV to write")
+    parser.add_argument("--record", type=Path, metavar="DIR",
+                        help="also write each episode to DIR as a rerun recording (.rrd; needs the viz extra): "
+                             "open them with python -m mindmap.view DIR")
     add_config_arguments(parser)
     add_runtime_arguments(parser, training=False, evaluation=True)
     args = parser.parse_args(argv)
@@ -40,11 +44,13 @@ def main(argv=None) -> int:
             raise ConfigError(f"--task {args.task}: the checkpoint was trained on {cfg.task.name}")
     else:
         cfg = build_config(task=args.task or "cube_stacking", preset=args.preset, overrides=overrides)
-    results = evaluate(cfg, args.actor, args.checkpoint, out_csv=args.out)
+    results = evaluate(cfg, args.actor, args.checkpoint, out_csv=args.out, record=args.record)
     wins = sum(r.success for r in results)
     reasons = failure_counts(results)
     print(f"{cfg.task.name} {args.actor}: {wins}/{len(results)} successes ({100 * wins / len(results):.0f} %)"
           f"; failures: {reasons or 'none'}")
+    if args.record:
+        print(f"recordings in {args.record}: python -m mindmap.view {args.record}")
     return 0
 
 

@@ -23,20 +23,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mindmap.policy.model import token_streams  # noqa: E402
-from mindmap.report.decisions import load_actor  # noqa: E402
+from mindmap.report.decisions import context_tokens, load_actor  # noqa: E402
 from mindmap.report.plots import save_figure  # noqa: E402
 from mindmap.stages.evaluate import run_episode  # noqa: E402
-
-
-def context_points(cfg, batch: dict):
-    """(xyz (N,3) world metres, stream name per token) in the order the policy concatenates them."""
-    xyz, names = [], []
-    for stream in token_streams(cfg.model):
-        points = batch[f"{stream}_xyz"][0].numpy()
-        xyz.append(points)
-        names += [stream] * len(points)
-    return np.concatenate(xyz), np.array(names)
 
 
 def in_view(frame, xyz: np.ndarray) -> np.ndarray:
@@ -53,10 +42,7 @@ def in_view(frame, xyz: np.ndarray) -> np.ndarray:
 def attention_split(cfg, record: dict, workspace) -> dict:
     """Shares of the first cross-attention's weight on current-view tokens, reconstruction tokens in the
     current view, and reconstruction tokens out of it (what only the memory can supply)."""
-    xyz, names = context_points(cfg, record["batch"])
-    mask = np.concatenate([record["batch"][f"{s}_mask"][0].numpy() for s in token_streams(cfg.model)])
-    box = np.asarray(workspace)
-    mask &= ((xyz >= box[:3]) & (xyz <= box[3:])).all(axis=1)
+    xyz, names, mask = context_tokens(cfg, record["batch"], workspace)
     w = np.where(mask, record["weights"], 0.0)
     mesh, visible = names == "mesh", in_view(record["frame"], xyz)
     total = w.sum()
@@ -66,10 +52,8 @@ def attention_split(cfg, record: dict, workspace) -> dict:
 
 
 def plot(cfg, record: dict, workspace, path: Path, title: str) -> None:
-    xyz, names = context_points(cfg, record["batch"])
-    mask = np.concatenate([record["batch"][f"{s}_mask"][0].numpy() for s in token_streams(cfg.model)])
+    xyz, names, mask = context_tokens(cfg, record["batch"], workspace)
     box = np.asarray(workspace)
-    mask &= ((xyz >= box[:3]) & (xyz <= box[3:])).all(axis=1)  # the policy drops tokens outside the box too
     weights = record["weights"]
     top = weights[mask].max()
     fig, (ax, inset) = plt.subplots(1, 2, figsize=(12, 6.2), gridspec_kw={"width_ratios": [1.45, 1]})

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from mindmap.policy.model import token_streams
 from mindmap.stages.evaluate import PolicyActor, checkpoint_config, make_actor
 
 
@@ -25,6 +26,22 @@ class AttentionProbe:
         if key_mask is not None:
             logits = logits.masked_fill(~key_mask[:, None, None, :], float("-inf"))
         self.weights = torch.softmax(logits, dim=-1)
+
+    def token_weights(self) -> np.ndarray:
+        """(Nk,) the last call's weight on each context token, mean over heads and then over the action queries."""
+        return self.weights[0].float().mean(0).mean(0).cpu().numpy()
+
+
+def context_tokens(cfg, batch: dict, workspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(xyz (N,3) world metres, stream name (N,), valid (N,) bool) of a decision's context tokens in the order the
+    policy concatenates them (the order of the attention weights); valid: unmasked and inside the workspace box,
+    as the policy drops the others too."""
+    streams = token_streams(cfg.model)
+    xyz = np.concatenate([batch[f"{s}_xyz"][0].numpy() for s in streams])
+    names = np.concatenate([[s] * batch[f"{s}_xyz"].shape[1] for s in streams])
+    box = np.asarray(workspace)
+    valid = np.concatenate([batch[f"{s}_mask"][0].numpy() for s in streams])
+    return xyz, names, valid & ((xyz >= box[:3]) & (xyz <= box[3:])).all(axis=1)
 
 
 class DecisionLog(PolicyActor):
@@ -48,14 +65,10 @@ class DecisionLog(PolicyActor):
                       held=held, step=self.env.steps,
                       cue=np.array([self.env.body_pos(n) for n in self.env.cue_body_names()]))
         if self.probe is not None:
-            record["weights"] = self.probe.weights[0].mean(0).mean(0).numpy()  # heads, then effectors
+            record["weights"] = self.probe.token_weights()
             record["batch"] = self.last_batch
         self.decisions.append(record)
         return keypose
-
-    def _batch(self):
-        self.last_batch = super()._batch()
-        return self.last_batch
 
 
 def load_actor(checkpoint: Path, overrides=(), probe: bool = True):

@@ -125,8 +125,9 @@ class PolicyActor:
         hist = keypose_arrays(np.stack([h.pos for h in recent]), np.stack([h.quat for h in recent]),
                               np.stack([h.closedness for h in recent]), np.array([h.head_yaw for h in recent]))
         batch.update({f"history_{key}": value for key, value in hist.items()})
-        return {key: torch.as_tensor(np.asarray(v, dtype=bool if key.endswith("mask") else np.float32))[None]
-                for key, v in batch.items()}
+        self.last_batch = {key: torch.as_tensor(np.asarray(v, dtype=bool if key.endswith("mask") else np.float32))[None]
+                           for key, v in batch.items()}  # kept on the host: recorders and probes read it
+        return self.last_batch
 
     def external_stream(self) -> tuple:
         """(xyz, features, mask) tokens of the privileged external camera's view now."""
@@ -177,7 +178,7 @@ def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
 
 def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | None = None,
              episodes: int | None = None, out_csv: Path | None = None, progress: bool = True,
-             resume: bool = False, policy_actor=None) -> list[EpisodeResult]:
+             resume: bool = False, policy_actor=None, record: Path | None = None) -> list[EpisodeResult]:
     """Evaluate over the held-out seeds of eval.split (EvalConfig.seeds()), in seed order.
 
     Each finished episode is written to `out_csv` at once (atomically, all rows so far), so a
@@ -185,6 +186,8 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     already in `out_csv` are kept and only the missing seeds are run. `policy_actor` replaces
     PolicyActor by a subclass (a diagnostic in tools/). With runtime.eval_workers W > 1, W simulator
     processes run the episodes and this one batches their VFM and policy calls (mindmap.decision_server).
+    With `record` a directory, each episode run is also written there as a rerun recording
+    (mindmap.report.recorders; needs the viz extra), in this process.
     """
     n = episodes if episodes is not None else cfg.eval.episodes
     if n < 1:
@@ -200,15 +203,27 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
             write_episodes_csv([done[s] for s in seeds if s in done], Path(out_csv))
 
     if todo and cfg.runtime.eval_workers > 1:
-        if policy_actor is not None:
-            raise ConfigError("a PolicyActor subclass (a diagnostic) runs in this process: use runtime.eval_workers=1")
+        if policy_actor is not None or record is not None:
+            raise ConfigError(f"runtime.eval_workers={cfg.runtime.eval_workers}: a recording or a PolicyActor subclass "
+                              "(a diagnostic) runs in this process: use runtime.eval_workers=1")
         evaluate_in_workers(cfg, actor, checkpoint, todo, finished, progress)
     elif todo:
+        if record is not None:
+            from mindmap.report.recording import import_rerun
+            import_rerun()  # a missing extra is an error before the policy loads
         env, agent = make_actor(cfg, actor, checkpoint, policy_actor)
+        if record is not None:
+            from mindmap.report.recorders import RecordedActor
+            agent = RecordedActor(agent, env, cfg, record, actor)
         try:
             for seed in tqdm(todo, desc=f"eval {cfg.task.name} {actor}", disable=not console.show_progress(progress)):
-                finished(run_episode(env, agent, seed, cfg))
+                result = run_episode(env, agent, seed, cfg)
+                if record is not None:
+                    agent.finish(result)
+                finished(result)
         finally:
+            if record is not None:
+                agent.close()
             env.close()
     results = [done[s] for s in seeds]
     if out_csv is not None and not todo:  # nothing ran: still leave exactly these seeds' rows

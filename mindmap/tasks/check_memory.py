@@ -21,9 +21,16 @@ from mindmap.atomic import atomic_write_csv, atomic_write_text
 from mindmap.tasks import get_task, task_config
 from mindmap.tasks.executor import run_expert_episode
 
+CUE_MIN_PIXELS = 4  # a frame shows the cue when at least this many of its pixels are on it
+
+
+def cue_in_view(cue_mask, min_pixels: int = CUE_MIN_PIXELS) -> bool:
+    """Whether an ego frame's cue mask (H,W) shows the memory cue, by the memory check's rule."""
+    return int(cue_mask.sum()) >= min_pixels
+
 
 def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=("transport",),
-                 min_pixels: int = 4, image_size: int = 128, out_dir: str | Path = "results/memory_check",
+                 min_pixels: int = CUE_MIN_PIXELS, image_size: int = 128, out_dir: str | Path = "results/memory_check",
                  progress: bool = True) -> dict:
     from dataclasses import replace
 
@@ -45,7 +52,7 @@ def check_memory(task: str, episodes: int = 50, seed_offset: int = 0, decisive=(
                 return phase in decisive or not decided[0]
             rec = run_expert_episode(env, spec.make_expert(env), cfg, record=True, record_external=False,
                                      record_filter=needed)
-            visible = [int(f.cue_mask.sum()) >= min_pixels for f in rec.ego]
+            visible = [cue_in_view(f.cue_mask, min_pixels) for f in rec.ego]
             is_decisive = [p in decisive for p in rec.frame_phases]
             first = next((k for k, d in enumerate(is_decisive) if d), len(visible))
             rows.append({"seed": seed, "success": int(rec.success),

@@ -2,6 +2,7 @@
 opened by python -m mindmap.view. Without rerun-sdk these tests skip; with MINDMAP_REQUIRE_VIZ=1 (as .ci/run sets)
 they fail instead, so CI cannot skip them."""
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +52,8 @@ def read_back(rr, path: Path) -> tuple[dict, dict]:
 def test_an_evaluation_episode_is_recorded_in_world_metres_with_what_the_policy_read(rr, tmp_path):
     cfg = checkpoint_config(PRETRAINED, ["eval.max_steps=40"])
     (result,) = evaluate(cfg, episodes=1, checkpoint=PRETRAINED, record=tmp_path, progress=False)
+    (unrecorded,) = evaluate(cfg, episodes=1, checkpoint=PRETRAINED, progress=False)
+    assert replace(result, wall_s=0) == replace(unrecorded, wall_s=0)  # recording changes nothing in the episode
     path = tmp_path / f"mug_in_drawer-mindmap-s0-ep{result.seed}.rrd"
     assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]  # no partial file left beside it
     entities, entry = read_back(rr, path)

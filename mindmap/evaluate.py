@@ -44,7 +44,11 @@ def main(argv=None) -> int:
             raise ConfigError(f"--task {args.task}: the checkpoint was trained on {cfg.task.name}")
     else:
         cfg = build_config(task=args.task or "cube_stacking", preset=args.preset, overrides=overrides)
-    results = evaluate(cfg, args.actor, args.checkpoint, out_csv=args.out, record=args.record)
+    record_with = None
+    if args.record:
+        from mindmap.report.recorders import recorder_for
+        record_with = recorder_for(cfg, args.actor, args.record)
+    results = evaluate(cfg, args.actor, args.checkpoint, out_csv=args.out, record_with=record_with)
     wins = sum(r.success for r in results)
     reasons = failure_counts(results)
     print(f"{cfg.task.name} {args.actor}: {wins}/{len(results)} successes ({100 * wins / len(results):.0f} %)"

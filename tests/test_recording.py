@@ -10,6 +10,7 @@ import pytest
 
 from mindmap.errors import MissingDependencyError
 from mindmap.report import recording
+from mindmap.report.recorders import recorder_for
 from mindmap.stages import evaluate as ev
 from mindmap.stages.evaluate import checkpoint_config, evaluate
 from mindmap.tasks import get_task
@@ -51,7 +52,8 @@ def read_back(rr, path: Path) -> tuple[dict, dict]:
 
 def test_an_evaluation_episode_is_recorded_in_world_metres_with_what_the_policy_read(rr, tmp_path):
     cfg = checkpoint_config(PRETRAINED, ["eval.max_steps=40"])
-    (result,) = evaluate(cfg, episodes=1, checkpoint=PRETRAINED, record=tmp_path, progress=False)
+    (result,) = evaluate(cfg, episodes=1, checkpoint=PRETRAINED, record_with=recorder_for(cfg, "policy", tmp_path),
+                         progress=False)
     (unrecorded,) = evaluate(cfg, episodes=1, checkpoint=PRETRAINED, progress=False)
     assert replace(result, wall_s=0) == replace(unrecorded, wall_s=0)  # recording changes nothing in the episode
     path = tmp_path / f"mug_in_drawer-mindmap-s0-ep{result.seed}.rrd"
@@ -133,10 +135,11 @@ def test_an_interrupted_episode_leaves_no_recording_and_the_idle_actor_records(r
 
     monkeypatch.setattr(ev, "run_episode", dies)
     with pytest.raises(KeyboardInterrupt):
-        evaluate(cfg, "idle", episodes=1, record=tmp_path / "rec", progress=False)
+        evaluate(cfg, "idle", episodes=1, record_with=recorder_for(cfg, "idle", tmp_path / "rec"), progress=False)
     assert list((tmp_path / "rec").iterdir()) == []  # neither a .rrd nor its hidden partial
     monkeypatch.setattr(ev, "run_episode", real)
-    (result,) = evaluate(cfg, "idle", episodes=1, record=tmp_path / "rec", progress=False)
+    (result,) = evaluate(cfg, "idle", episodes=1, record_with=recorder_for(cfg, "idle", tmp_path / "rec"),
+                         progress=False)
     entities, _ = read_back(rr, tmp_path / "rec" / f"cube_stacking-idle-ep{result.seed}.rrd")
     assert [s for s, _ in entities["/world/ego_camera/rgb"]["Image:buffer"]] == [0, 2, 4, 6]
     assert len(entities["/world/keypose/idle"]["Points3D:positions"]) == result.decisions
@@ -145,7 +148,8 @@ def test_an_interrupted_episode_leaves_no_recording_and_the_idle_actor_records(r
 def test_view_opens_saves_and_refuses_bad_input(rr, tmp_path, monkeypatch, capsys):
     from mindmap import view
     cfg = build_config("cube_stacking", preset="smoke", overrides=["eval.max_steps=4"])
-    (result,) = evaluate(cfg, "idle", episodes=1, record=tmp_path / "rec", progress=False)
+    (result,) = evaluate(cfg, "idle", episodes=1, record_with=recorder_for(cfg, "idle", tmp_path / "rec"),
+                         progress=False)
     (rrd,) = (tmp_path / "rec").glob("*.rrd")
     assert view.main([str(tmp_path / "rec"), "--save", str(tmp_path / "saved")]) == 0
     assert (tmp_path / "saved" / rrd.name).read_bytes() == rrd.read_bytes()

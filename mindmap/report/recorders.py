@@ -10,7 +10,7 @@ from mindmap.data.demo_file import read_episode
 from mindmap.data.tokens import TokenBuilder
 from mindmap.reconstruction.export import pca_colors
 from mindmap.report.decisions import AttentionProbe, context_tokens
-from mindmap.report.recording import EpisodeRecording
+from mindmap.report.recording import EpisodeRecording, import_rerun
 from mindmap.stages.evaluate import PolicyActor
 from mindmap.tasks import get_task
 from mindmap.tasks.api import CameraFrame
@@ -112,6 +112,13 @@ class RecordedActor:
         if self.recording is not None:
             self.recording.abandon()
             self.recording = None
+
+
+def recorder_for(cfg, actor_name: str, out_dir: Path):
+    """evaluate(..., record_with=) for recordings into `out_dir`; a missing viz extra is an error now, before any
+    policy loads."""
+    import_rerun()
+    return lambda actor, env: RecordedActor(actor, env, cfg, out_dir, actor_name)
 
 
 def series_frame(series, t: int) -> CameraFrame:

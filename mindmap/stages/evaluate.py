@@ -178,7 +178,7 @@ def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
 
 def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | None = None,
              episodes: int | None = None, out_csv: Path | None = None, progress: bool = True,
-             resume: bool = False, policy_actor=None, record: Path | None = None) -> list[EpisodeResult]:
+             resume: bool = False, policy_actor=None, record_with=None) -> list[EpisodeResult]:
     """Evaluate over the held-out seeds of eval.split (EvalConfig.seeds()), in seed order.
 
     Each finished episode is written to `out_csv` at once (atomically, all rows so far), so a
@@ -186,8 +186,8 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
     already in `out_csv` are kept and only the missing seeds are run. `policy_actor` replaces
     PolicyActor by a subclass (a diagnostic in tools/). With runtime.eval_workers W > 1, W simulator
     processes run the episodes and this one batches their VFM and policy calls (mindmap.decision_server).
-    With `record` a directory, each episode run is also written there as a rerun recording
-    (mindmap.report.recorders; needs the viz extra), in this process.
+    `record_with(actor, env)` wraps the actor in a recorder (mindmap.report.recorders.recorder_for: each episode
+    run also becomes a rerun recording), in this process; its finish(result) ends an episode, close() the last.
     """
     n = episodes if episodes is not None else cfg.eval.episodes
     if n < 1:
@@ -203,26 +203,22 @@ def evaluate(cfg: ExperimentConfig, actor: str = "policy", checkpoint: Path | No
             write_episodes_csv([done[s] for s in seeds if s in done], Path(out_csv))
 
     if todo and cfg.runtime.eval_workers > 1:
-        if policy_actor is not None or record is not None:
+        if policy_actor is not None or record_with is not None:
             raise ConfigError(f"runtime.eval_workers={cfg.runtime.eval_workers}: a recording or a PolicyActor subclass "
                               "(a diagnostic) runs in this process: use runtime.eval_workers=1")
         evaluate_in_workers(cfg, actor, checkpoint, todo, finished, progress)
     elif todo:
-        if record is not None:
-            from mindmap.report.recording import import_rerun
-            import_rerun()  # a missing extra is an error before the policy loads
         env, agent = make_actor(cfg, actor, checkpoint, policy_actor)
-        if record is not None:
-            from mindmap.report.recorders import RecordedActor
-            agent = RecordedActor(agent, env, cfg, record, actor)
+        if record_with is not None:
+            agent = record_with(agent, env)
         try:
             for seed in tqdm(todo, desc=f"eval {cfg.task.name} {actor}", disable=not console.show_progress(progress)):
                 result = run_episode(env, agent, seed, cfg)
-                if record is not None:
+                if record_with is not None:
                     agent.finish(result)
                 finished(result)
         finally:
-            if record is not None:
+            if record_with is not None:
                 agent.close()
             env.close()
     results = [done[s] for s in seeds]

@@ -38,6 +38,11 @@ _register("stick_in_bin", "GR1FixedLowerBody", 2, True, HUMANOID_WORKSPACE, "min
           version=2,          # 2: the pick aims 2.5 cm behind the stick's axis
           success_version=2)  # 2: as drill_in_box (robosuite's grasp check misses GR1 holds)
 
+# MIKASA-Robo (the mikasa extra): ManiSkill's world, the table top at z = 0, the robot base at x = -0.615
+MIKASA_WORKSPACE = (-0.45, -0.45, -0.02, 0.35, 0.45, 0.50)
+for _name in ("remember_color3", "remember_shape3"):
+    _register(_name, "Panda", 1, False, MIKASA_WORKSPACE, "mindmap.tasks.mikasa.remember")
+
 
 def get_task(name: str) -> TaskSpec:
     return TASKS.get(name)

@@ -100,6 +100,17 @@ def test_an_expert_demo_succeeds_and_the_cue_is_seen_before_the_choice_only(tmp_
     assert summary["expert_success"] == 1.0
 
 
+@needs_suite
+def test_evaluation_stops_at_the_suites_episode_length():
+    from mindmap.stages.evaluate import evaluate
+    from mindmap.variants import build_config
+    cfg = build_config("remember_color3", preset="smoke", overrides=["task.image_size=64", "eval.max_steps=200"])
+    (idle,) = evaluate(cfg, "idle", episodes=1, progress=False)
+    assert (idle.success, idle.failure_reason, idle.steps) == (False, "timeout", 25)  # RememberColor3-VLA: 25
+    (expert,) = evaluate(cfg, "expert", episodes=1, progress=False)
+    assert expert.success and expert.steps <= 25
+
+
 def test_without_the_extra_the_tasks_say_how_to_install_it(monkeypatch):
     from mindmap.tasks.mikasa import compat
     monkeypatch.setattr(compat, "_DONE", [])

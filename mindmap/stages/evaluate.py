@@ -151,18 +151,20 @@ class PolicyActor:
 
 def run_episode(env, actor, seed: int, cfg: ExperimentConfig) -> EpisodeResult:
     """One closed-loop episode: decide, execute to the keypose (or the timeout), repeat until success,
-    the actor gives up (None), or the step cap."""
+    the actor gives up (None), or the step cap: eval.max_steps, or the task's own episode length (env.step_limit,
+    e.g. a benchmark's) when that is shorter."""
     start = time.perf_counter()
     env.reset(seed)
     actor.reset(seed)
     steps = decisions = 0
     success = False
-    while steps < cfg.eval.max_steps:
+    max_steps = min(cfg.eval.max_steps, getattr(env, "step_limit", None) or cfg.eval.max_steps)
+    while steps < max_steps:
         target = actor.choose_next()
         if target is None:
             break
         decisions += 1
-        budget = min(cfg.task.keypose_timeout, cfg.eval.max_steps - steps)
+        budget = min(cfg.task.keypose_timeout, max_steps - steps)
         used = execute_keypose(env, target, budget, on_step=actor.on_step)  # on_step gets env.steps
         if used == 0:  # an already-reached target still costs a step: a repeated pose cannot loop forever
             env.step_toward(target)

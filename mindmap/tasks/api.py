@@ -60,6 +60,7 @@ class TaskEnv(Protocol):
     def success(self) -> bool: ...
     def failure_reason(self) -> str | None: ...           # e.g. "dropped_object", "wrong_target"
     def close(self) -> None: ...
+    # optional: step_limit (int), a benchmark's own episode length; evaluation stops there (eval.max_steps if shorter)
 
 
 class Expert(Protocol):

@@ -171,9 +171,9 @@ class EpisodeRecording:
         for eef, p, q in zip(self.eefs, pos, quat):
             self.stream.log(f"world/keypose/{who}/{eef}", rr.Transform3D(translation=p, mat3x3=mat_from_quat_wxyz(q)),
                             rr.TransformAxes3D(AXIS_LENGTH))
-        self.stream.log(f"world/keypose/{who}", rr.Points3D(pos, radii=0.012,
-                                                            colors=[(40, 220, 60) if c else (230, 40, 40) for c in closed],
-                                                            labels=[f"{who}: {'close' if c else 'open'}" for c in closed]))
+        colours = [(40, 220, 60) if c else (230, 40, 40) for c in closed]
+        labels = [f"{who}: {'close' if c else 'open'}" for c in closed]
+        self.stream.log(f"world/keypose/{who}", rr.Points3D(pos, radii=0.012, colors=colours, labels=labels))
 
     def outcome(self, step: int, headline: str, details: dict) -> None:
         """The episode's outcome in one bold line, then its details (task, variant, seeds, ...) as `key: value`."""

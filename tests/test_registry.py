@@ -19,7 +19,8 @@ def test_builtin_names():
     assert set(VARIANTS.names()) >= {"mindmap", "recon_only", "no_vfm", "feature_blending",
                                      "diffuser_actor", "privileged_camera"}
     assert set(PRESETS.names()) >= {"smoke", "cpu", "paper"}
-    assert set(TASKS.names()) == {"cube_stacking", "mug_in_drawer", "drill_in_box", "stick_in_bin"}
+    assert set(TASKS.names()) == {"cube_stacking", "mug_in_drawer", "drill_in_box", "stick_in_bin",
+                                  "remember_color3", "remember_shape3"}  # the last two: the mikasa extra
 
 
 def test_variants_change_what_they_claim():

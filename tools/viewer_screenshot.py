@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import functools
 import http.server
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -70,7 +72,7 @@ def main(argv=None) -> int:
     threading.Thread(target=files.serve_forever, daemon=True).start()
     http_port = free_port()
     viewer = subprocess.Popen(viewer_command([], True, http_port, free_port()), stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+                              stderr=subprocess.DEVNULL, start_new_session=True)  # its group: the binary it starts too
     data_url = f"http://127.0.0.1:{files.server_port}/{quote(args.recording.name)}"
     url = f"http://127.0.0.1:{http_port}?url={quote(data_url, safe='')}"
     try:
@@ -91,7 +93,7 @@ def main(argv=None) -> int:
             args.out.write_bytes(last)
             browser.close()
     finally:
-        viewer.terminate()
+        os.killpg(viewer.pid, signal.SIGTERM)  # python -m rerun and the viewer binary it runs
         viewer.wait(timeout=10)
         files.shutdown()
     print(f"wrote {args.out} after {settled:.0f} s")

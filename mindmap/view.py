@@ -74,10 +74,10 @@ def main(argv=None) -> int:
     if args.save is None and not args.web and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise UsageError("no display here (DISPLAY and WAYLAND_DISPLAY are unset): use --web and open the printed "
                          "address in a browser, or --save DIR")
-    out = args.save or Path(tempfile.mkdtemp(prefix="mindmap-view-"))
     if demos:
         from mindmap.report.recorders import record_demo
         from mindmap.variants import build_config
+        out = args.save or Path(tempfile.mkdtemp(prefix="mindmap-view-"))
         for demo in demos:
             recordings.append(record_demo(demo, out, lambda task: build_config(task, preset=args.preset,
                                                                                 overrides=args.overrides)))

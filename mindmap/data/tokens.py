@@ -140,5 +140,7 @@ class TokenBuilder:
         return xyz, feat, mask
 
     def mesh_tokens(self, rng: np.random.Generator) -> tuple:
-        verts, feats = self.recon.featurized_vertices()
+        # the map's vertices, features and fused colours, kept: a recorder shows them without a second extraction
+        self.last_vertices = self.recon.featurized_vertices(with_rgb=True)
+        verts, feats, _ = self.last_vertices
         return sample_vertices(verts, feats, self.cfg.reconstruction.num_vertices, rng)

@@ -41,7 +41,7 @@ class RecordedActor:
 
     def reset(self, seed):
         self.close()
-        self.seed, self.frame_step = seed, -1
+        self.frame_step = -1
         name = episode_name(self.cfg, self.actor_name, seed)
         self.recording = EpisodeRecording(self.out_dir / f"{name}.rrd", APPLICATION, name, self.env.spec.num_eef,
                                           self.env.spec.workspace, self.is_policy and "ext" in self.actor.streams,
@@ -84,15 +84,15 @@ class RecordedActor:
     def _decision(self, step: int) -> None:
         rec, actor = self.recording, self.actor
         if actor.uses_memory:
-            verts, feats, rgb = actor.tokens.recon.featurized_vertices(with_rgb=True)
+            verts, feats, rgb = actor.tokens.last_vertices  # the map this decision's tokens were sampled from
             rec.reconstruction(step, verts, rgb, pca_colors(feats))
         if "ext" in actor.streams:
             rec.camera(step, "external_camera", self.env.render_external())
         xyz, names, valid = context_tokens(self.cfg, actor.last_batch, self.env.spec.workspace)
         weights = self.probe.token_weights() if self.probe is not None else None
         for stream, entity in STREAM_ENTITIES.items():
-            keep = valid & (names == stream)
             if stream in actor.streams:
+                keep = valid & (names == stream)
                 rec.tokens(step, entity, xyz[keep], None if weights is None else weights[keep])
         if weights is not None and actor.uses_memory:
             rec.attention_share(step, weights[valid & (names == "mesh")].sum() / max(weights[valid].sum(), 1e-12))

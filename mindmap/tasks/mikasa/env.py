@@ -9,7 +9,6 @@ CPU (sim_backend and render_backend "cpu"), one environment; each step is one co
 from __future__ import annotations
 
 import numpy as np
-
 from scipy.spatial.transform import Rotation
 
 from mindmap.geometry import angle_between_deg, mat_from_quat_wxyz
@@ -39,7 +38,6 @@ class MikasaEnv:
         self.step_limit = int(gym.spec(self.env_id).max_episode_steps)  # the suite's episode length
         self.seed: int | None = None
         self.steps = 0
-        self.info: dict = {}
 
     # ------------------------------------------------------------ hooks (override)
 
@@ -54,7 +52,7 @@ class MikasaEnv:
 
     def reset(self, seed: int) -> None:
         self.seed, self.steps = int(seed), 0
-        _, self.info = self.gym_env.reset(seed=self.seed)
+        self.gym_env.reset(seed=self.seed)
         self.succeeded = False
 
     def _camera(self, name: str) -> CameraFrame:
@@ -99,9 +97,9 @@ class MikasaEnv:
         euler = Rotation.from_matrix(mat_from_quat_wxyz(target.quat[0])).as_euler("XYZ")
         action = np.concatenate([target.pos[0] - root[:3], euler,
                                  [1.0 - 2.0 * float(target.closedness[0] > 0.5)]])  # gripper: +1 open, -1 closed
-        _, _, _, _, self.info = self.gym_env.step(action.astype(np.float32))
+        info = self.gym_env.step(action.astype(np.float32))[4]
         self.steps += 1
-        if self.steps <= self.step_limit and bool(np.asarray(self.info["success"]).reshape(-1)[0]):
+        if self.steps <= self.step_limit and bool(np.asarray(info["success"]).reshape(-1)[0]):
             self.succeeded = True  # success at any step within the suite's limit, as its evaluation counts it
 
     def reached(self, target: Keypose) -> bool:

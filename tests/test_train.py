@@ -8,6 +8,7 @@ from fixtures.synthetic_samples import SyntheticDataset
 
 from mindmap.data.sample import PolicyShape
 from mindmap.policy.checkpoint import build_policy, load_policy
+from mindmap.policy.ema import WeightAverage
 from mindmap.stages.train import batch_indices, make_optimizer, train
 from mindmap.train import main
 from mindmap.variants import build_config
@@ -59,8 +60,9 @@ def test_training_is_deterministic(tmp_path):
     assert other["final_train_loss"] != a["final_train_loss"]
 
 
-def test_resume_after_kill_is_identical(tmp_path):
-    cfg = tiny_cfg(iterations=8, val_every=3)
+@pytest.mark.parametrize("ema_decay", [0.0, 0.9])
+def test_resume_after_kill_is_identical(tmp_path, ema_decay):
+    cfg = tiny_cfg(iterations=8, val_every=3, **{"train.ema_decay": ema_decay})
     run(cfg, tmp_path / "straight")
 
     class Killed(Exception):
@@ -78,6 +80,9 @@ def test_resume_after_kill_is_identical(tmp_path):
     assert summary["total_seconds"] > summary["seconds"]  # the killed attempt's time counts too (its last.pt's)
     s, r = (torch.load(tmp_path / d / "last.pt", weights_only=False) for d in ("straight", "resumed"))
     assert_same_state(s["model"], r["model"])
+    if ema_decay:
+        assert_same_state(s["live_model"], r["live_model"])
+        assert s["ema_updates"] == r["ema_updates"] == 8
     for ps, pr in zip(s["optimizer"]["state"].values(), r["optimizer"]["state"].values()):
         assert all(torch.equal(ps[k], pr[k]) for k in ps)
     assert s["best_val"] == r["best_val"] and s["best_iteration"] == r["best_iteration"]
@@ -86,6 +91,37 @@ def test_resume_after_kill_is_identical(tmp_path):
     assert [r["iteration"] for r in rows["resumed"]] == [str(i) for i in range(1, 9)]
     assert [r["total"] for r in rows["straight"]] == [r["total"] for r in rows["resumed"]]
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_weight_average_follows_the_rule():
+    live = torch.nn.BatchNorm1d(2)  # a parameter and buffers
+    average = WeightAverage(live, 0.9)
+    start = live.weight.detach().clone()
+    with torch.no_grad():
+        live.weight.fill_(3.0)
+        live.running_mean.fill_(7.0)
+    average.update(live)  # warm-up decay at update 0: 1/10
+    expected = 0.1 * start + 0.9 * 3.0
+    assert torch.allclose(average.average.weight, expected)
+    assert torch.equal(average.average.running_mean, live.running_mean)
+    for _ in range(200):
+        average.update(live)
+    assert average.current_decay() == 0.9 and torch.allclose(average.average.weight, torch.full((2,), 3.0))
+    assert not any(p.requires_grad for p in average.average.parameters())
+    with pytest.raises(ValueError, match="decay=1"):
+        WeightAverage(live, 1.0)
+
+
+def test_weight_average_is_what_checkpoints_hold(tmp_path):
+    plain = run(tiny_cfg(iterations=6, val_every=3), tmp_path / "plain")
+    averaged = run(tiny_cfg(iterations=6, val_every=3, **{"train.ema_decay": 0.5}), tmp_path / "ema")
+    assert plain["final_train_loss"] == averaged["final_train_loss"]  # the average does not change training
+    without, with_ema = (torch.load(tmp_path / d / "last.pt", weights_only=False) for d in ("plain", "ema"))
+    assert_same_state(without["model"], with_ema["live_model"])
+    assert any(not torch.equal(with_ema["model"][k], with_ema["live_model"][k]) for k in with_ema["model"])
+    assert plain["best_val_loss"] != averaged["best_val_loss"]  # validation scores the average
+    policy, _ = load_policy(tmp_path / "ema", "last")
+    assert_same_state(policy.state_dict(), with_ema["model"])
 
 
 def test_optimizer_groups_and_lr_decay():

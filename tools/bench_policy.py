@@ -3,6 +3,7 @@ AdamW step) and per-keypose sampling latency (batch 1), full 100-step DDPM vs th
 for the cpu and paper presets, with synthetic tokens of each preset's sizes.
 
     .venv/bin/python tools/bench_policy.py [--presets cpu paper] [--iters 10] [--threads 2]
+    .venv/bin/python tools/bench_policy.py --presets cpu --widths 60 120 180   # token width D, D / 15 heads
 """
 from __future__ import annotations
 
@@ -40,9 +41,10 @@ def timed(fn, repeats: int) -> tuple[float, float]:
     return (time.perf_counter() - wall) / repeats, (time.process_time() - cpu) / repeats
 
 
-def bench(preset: str, robot: str, iters: int, sample_repeats: int) -> dict:
+def bench(preset: str, robot: str, iters: int, sample_repeats: int, width: int | None = None) -> dict:
     task, num_eef, has_head = TASKS[robot]
-    cfg = build_config(task, "mindmap", 0, preset)
+    widen = [f"model.embedding_dim={width}", f"model.num_heads={width // 15}"] if width else []
+    cfg = build_config(task, "mindmap", 0, preset, widen)
     num_rgbd, num_mesh, C = TOKENS[preset]
     num_mesh = cfg.reconstruction.num_vertices if preset != "paper" else num_mesh
     from mindmap.registry import TASKS as REGISTRY
@@ -70,7 +72,8 @@ def bench(preset: str, robot: str, iters: int, sample_repeats: int) -> dict:
     fast, fast_cpu = timed(lambda: policy.sample(one, gen, sampler=sampler, steps=steps), sample_repeats)
     full, full_cpu = timed(lambda: policy.sample(one, gen, sampler="ddpm", steps=cfg.diffusion.train_steps),
                            sample_repeats)
-    return dict(preset=preset, robot=robot, params=describe_parameters(policy).split(" (")[0],
+    return dict(preset=preset, robot=robot, width=cfg.model.embedding_dim,
+                params=describe_parameters(policy).split(" (")[0],
                 batch=cfg.train.batch_size, tokens=f"{num_rgbd}+{num_mesh}", it_s=1 / train_s,
                 it_s_cpu=1 / train_cpu, run_min=cfg.train.iterations * train_s / 60,
                 run_min_cpu=cfg.train.iterations * train_cpu / 60, iterations=cfg.train.iterations,
@@ -84,22 +87,28 @@ def main():
     parser.add_argument("--robots", nargs="+", default=["arm", "humanoid"])
     parser.add_argument("--iters", type=int, default=10, help="timed training steps (paper: a fifth)")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--widths", type=int, nargs="+", default=[None],
+                        help="token widths D to time (multiples of 15; heads D / 15); default: the preset's")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} threads, load average {os.getloadavg()[0]:.1f}")
     rows = []
     for preset in args.presets:
-        for robot in args.robots:
+        for robot, width in ((robot, width) for robot in args.robots for width in args.widths):
             iters = max(1, args.iters // 5) if preset == "paper" else args.iters
-            r = bench(preset, robot, iters, sample_repeats=1 if preset == "paper" else 3)
+            r = bench(preset, robot, iters, sample_repeats=1 if preset == "paper" else 3, width=width)
             rows.append(r)
-            print(f"{r['preset']:6s} {r['robot']:8s} {r['params']}, batch {r['batch']}, tokens {r['tokens']}: "
+            first = next(f for f in rows if (f["preset"], f["robot"]) == (preset, robot))
+            print(f"{r['preset']:6s} {r['robot']:8s} D={r['width']} {r['params']}, batch {r['batch']}, "
+                  f"tokens {r['tokens']}: "
                   f"train {r['it_s']:.3g} it/s wall, {r['it_s_cpu']:.3g} it/s per CPU-second "
                   f"({r['iterations']} it = {r['run_min']:.1f} min wall, {r['run_min_cpu']:.1f} CPU-min); "
                   f"sample/keypose {r['full']} {r['full_s'] * 1e3:.0f} ms wall / {r['full_cpu'] * 1e3:.0f} ms CPU, "
                   f"{r['fast']} {r['fast_s'] * 1e3:.0f} / {r['fast_cpu'] * 1e3:.0f} ms "
-                  f"(x{r['full_cpu'] / r['fast_cpu']:.1f} faster)", flush=True)
-    by = {(r["preset"], r["robot"]): r for r in rows}
+                  f"(x{r['full_cpu'] / r['fast_cpu']:.1f} faster); train step x{first['it_s_cpu'] / r['it_s_cpu']:.2f} "
+                  f"and fast sampling x{r['fast_cpu'] / first['fast_cpu']:.2f} the CPU time of D={first['width']}",
+                  flush=True)
+    by = {(r["preset"], r["robot"]): r for r in rows if r["width"] == rows[0]["width"] or len(args.widths) == 1}
     for robot in args.robots:
         if ("cpu", robot) in by and ("paper", robot) in by:
             c, p = by[("cpu", robot)], by[("paper", robot)]

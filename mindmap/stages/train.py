@@ -1,4 +1,5 @@
-"""Policy training: AdamW, linear LR decay, validation, best/last checkpoints, exact resume.
+"""Policy training: AdamW, linear LR decay, an optional weight average, validation, best/last checkpoints,
+exact resume.
 
 `train(...)` takes the config, the datasets and an output directory; `train_on` builds them from a dataset
 directory, and `launch` runs train_on in runtime.nproc_per_node processes under torchrun, each rank started as
@@ -35,6 +36,7 @@ from mindmap.data.sample import PolicyShape
 from mindmap.device import CPU, autocast, device_name, prepare, to_device
 from mindmap.distributed import current_world, init_group, mean_over_ranks, run_torchrun
 from mindmap.policy.checkpoint import build_policy, load_checkpoint, save_checkpoint
+from mindmap.policy.ema import WeightAverage
 from mindmap.policy.model import Policy, describe_parameters, parameter_count
 from mindmap.reproducible import reproducible_numerics
 
@@ -118,7 +120,8 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
     Datasets yield single samples in the mindmap/data/sample.py schema. workspace is the task box
     (xmin, ymin, zmin, xmax, ymax, zmax) in world metres. `callback(iteration, losses)` runs
     after every optimiser step (the tests use it to simulate a kill). Writes out_dir/{best.pt,
-    last.pt, config.json, log.csv}.
+    last.pt, config.json, log.csv}. With train.ema_decay > 0, validation and both checkpoints' `model` are the
+    weights' moving average (what evaluation loads); last.pt also holds the live weights to resume from.
     """
     from tqdm import tqdm
 
@@ -140,13 +143,14 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
     meta = shape.as_meta()
     iteration, best_val, best_iteration, elapsed_before = 0, float("inf"), -1, 0.0
     log_path = out / "log.csv"
+    state = None
     if (out / "last.pt").exists():
         state = load_checkpoint(out / "last.pt")
         # only what training depends on must match (eval-only fields, e.g. the sampler, may differ)
         if stage_hash(from_dict(state["config"]), "train") != stage_hash(cfg, "train") or \
                 PolicyShape.from_meta(state["meta"]) != shape:
             raise ConfigError(f"{out / 'last.pt'} was written by a different config; use another --out")
-        policy.load_state_dict(state["model"])
+        policy.load_state_dict(state.get("live_model", state["model"]))  # "model" is the average under EMA
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         _restore_rng(state["rng"], noise_gen)
@@ -157,6 +161,11 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
             console.info(f"resuming from {out / 'last.pt'} at iteration {iteration}")
     elif cfg.train.init_from:
         init_weights(policy, Path(cfg.train.init_from), shape)
+    average = WeightAverage(policy, cfg.train.ema_decay) if cfg.train.ema_decay else None
+    if average is not None and state is not None:
+        average.average.load_state_dict(state["model"])
+        average.updates = state["ema_updates"]
+    evaluated = average.average if average is not None else policy  # what validation, best.pt and last.pt hold
     model = DistributedDataParallel(policy, device_ids=[device] if device.type == "cuda" else None) \
         if world.size > 1 else policy
     as_run = replace(cfg, runtime=replace(cfg.runtime, device=str(device), nproc_per_node=world.size))  # as it ran
@@ -165,10 +174,12 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
         console.info(describe_parameters(policy) + f" on {device_name(device)}, {world.size} process(es)")
 
     def checkpoint(path: Path, full: bool):
-        state = dict(model=policy.state_dict(), config=to_dict(as_run), meta=meta, iteration=iteration,
+        state = dict(model=evaluated.state_dict(), config=to_dict(as_run), meta=meta, iteration=iteration,
                      best_val=best_val, best_iteration=best_iteration, elapsed_s=elapsed_before + time.time() - start)
         if full:
             state.update(optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(), rng=_rng_state(noise_gen))
+            if average is not None:
+                state.update(live_model=policy.state_dict(), ema_updates=average.updates)
         save_checkpoint(state, path)
 
     start = time.time()
@@ -191,6 +202,8 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
             optimizer.zero_grad(set_to_none=True)
             losses["total"].backward()
             optimizer.step()
+            if average is not None:
+                average.update(policy)
             lr = scheduler.get_last_lr()[0]
             scheduler.step()
             iteration += 1
@@ -198,7 +211,7 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
             row = {k: f"{v.item():.6g}" for k, v in losses.items()}
             val = float("nan")
             if world.is_main and (iteration % cfg.train.val_every == 0 or iteration == total_iters):
-                val = validate(policy, val_set, bs, cfg.seed, device, cfg.runtime.precision)
+                val = validate(evaluated, val_set, bs, cfg.seed, device, cfg.runtime.precision)
                 if not val >= best_val or best_iteration < 0:  # NaN (no validation set): keep the latest
                     best_val, best_iteration = val, iteration
                     checkpoint(out / "best.pt", full=False)

@@ -82,8 +82,8 @@ def main(argv=None) -> int:
     lines += ["", f"vertices near the cue's place: median {np.median(last_cue):.0f} in the last frame showing the cue, "
               f"{np.median(at_choice):.0f} at the choice (fewer in {int((at_choice < last_cue).sum())} of "
               f"{len(results)}, none left in {int((at_choice == 0).sum())})",
-              f"their feature says the cue's colour in {cue_said} of {len(results)} demos in the last frame showing the "
-              f"cue, in {choice_said} at the choice"]
+              f"their feature says the cue's colour in {cue_said} of {len(results)} demos in the last frame showing "
+              f"the cue, in {choice_said} at the choice"]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, "\n".join(lines) + "\n")
     print("\n".join(lines[-2:]))

@@ -1,4 +1,4 @@
-"""Rotations, poses and camera look-at, once for the whole project (numpy, float64).
+"""Rotations, poses, camera look-at and back-projection, once for the whole project (numpy, float64).
 
 Conventions: world metres, z up; quaternions w-x-y-z; rotation matrices act on column vectors; a camera pose is
 camera-to-world with OpenCV axes (x right, y down, z forward). MuJoCo cameras look along their -z with y up
@@ -65,3 +65,11 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
 def mujoco_camera_rotation(cam_to_world: np.ndarray) -> np.ndarray:
     """The 3x3 world rotation of a MuJoCo camera (columns: right, up, back) with the pose's OpenCV axes."""
     return np.asarray(cam_to_world)[:3, :3] * np.array([1.0, -1.0, -1.0])
+
+
+def pixels_to_world(u, v, z, intrinsics: np.ndarray, cam_to_world: np.ndarray) -> np.ndarray:
+    """World points (N,3) of image points (u right, v down; OpenCV: integer u, v = a pixel's centre) at z-depth z
+    metres, through the 3x3 intrinsics and the camera-to-world pose (OpenCV camera axes)."""
+    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
+    cam = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z, np.ones_like(z)], axis=-1)
+    return (cam @ cam_to_world.T)[:, :3]

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mindmap.errors import MissingDependencyError
+from mindmap.geometry import pixels_to_world
 from mindmap.tasks import get_task, task_config
 from mindmap.tasks.api import Keypose
 
@@ -37,12 +38,9 @@ def env():
 
 
 def backproject(frame, mask: np.ndarray) -> np.ndarray:
-    """World points (N,3) of the masked pixels: pixel centres, OpenCV camera, camera -> world."""
+    """World points (N,3) of the masked pixels (OpenCV: pixel (row v, column u) is the image point (u, v))."""
     v, u = np.nonzero(mask)
-    z = frame.depth[v, u]
-    k = frame.intrinsics
-    cam = np.stack([(u + 0.5 - k[0, 2]) * z / k[0, 0], (v + 0.5 - k[1, 2]) * z / k[1, 1], z, np.ones_like(z)])
-    return (frame.cam_to_world @ cam)[:3].T
+    return pixels_to_world(u, v, frame.depth[v, u], frame.intrinsics, frame.cam_to_world)
 
 
 @needs_suite

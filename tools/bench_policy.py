@@ -92,13 +92,12 @@ def main():
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} threads, load average {os.getloadavg()[0]:.1f}")
-    rows = []
+    by = {}  # by: the first row of each (preset, robot), the one the others are compared with
     for preset in args.presets:
         for robot, width in ((robot, width) for robot in args.robots for width in args.widths):
             iters = max(1, args.iters // 5) if preset == "paper" else args.iters
             r = bench(preset, robot, iters, sample_repeats=1 if preset == "paper" else 3, width=width)
-            rows.append(r)
-            first = next(f for f in rows if (f["preset"], f["robot"]) == (preset, robot))
+            first = by.setdefault((preset, robot), r)
             print(f"{r['preset']:6s} {r['robot']:8s} D={r['width']} {r['params']}, batch {r['batch']}, "
                   f"tokens {r['tokens']}: "
                   f"train {r['it_s']:.3g} it/s wall, {r['it_s_cpu']:.3g} it/s per CPU-second "
@@ -108,7 +107,6 @@ def main():
                   f"(x{r['full_cpu'] / r['fast_cpu']:.1f} faster); train step x{first['it_s_cpu'] / r['it_s_cpu']:.2f} "
                   f"and fast sampling x{r['fast_cpu'] / first['fast_cpu']:.2f} the CPU time of D={first['width']}",
                   flush=True)
-    by = {(r["preset"], r["robot"]): r for r in rows if r["width"] == rows[0]["width"] or len(args.widths) == 1}
     for robot in args.robots:
         if ("cpu", robot) in by and ("paper", robot) in by:
             c, p = by[("cpu", robot)], by[("paper", robot)]

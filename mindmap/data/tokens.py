@@ -12,6 +12,7 @@ from mindmap.config import ConfigError, ExperimentConfig, FeaturesConfig
 from mindmap.device import prepare
 from mindmap.features import FeatureExtractor, feature_pixel_centres, make_extractor
 from mindmap.features.pca import PCA
+from mindmap.geometry import pixels_to_world
 from mindmap.policy.geometry import quat_to_rot6d
 from mindmap.reconstruction import FeatureTSDF, sample_vertices
 from mindmap.tasks.api import TaskSpec
@@ -33,9 +34,7 @@ def backproject_feature_pixels(depth: np.ndarray, features: np.ndarray, intrinsi
     z = depth[rows, cols].astype(np.float64)
     valid = np.isfinite(z) & (z >= depth_min) & (z <= depth_max)
     z = np.where(valid, z, 0.0)
-    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
-    cam = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z, np.ones_like(z)], axis=-1)
-    xyz = (cam @ cam_to_world.T)[:, :3].astype(np.float32)
+    xyz = pixels_to_world(u, v, z, intrinsics, cam_to_world).astype(np.float32)
     feat = features.reshape(h * w, -1).astype(np.float32)
     xyz[~valid] = 0.0
     feat = np.where(valid[:, None], feat, 0.0).astype(np.float32)

@@ -1,16 +1,16 @@
 """What a MIKASA Remember task's map holds at the cue's place when the choice is made.
 
-    python experiments/studies/mikasa_cue_place/cue_place_probe.py <demos dir of remember_color3> 20 \
-        --out results/mikasa_cue_place/remember_color3.txt
+    python experiments/studies/mikasa_cue_place/cue_place_probe.py <demos dir of remember_color3> 30 \
+        --blend-alpha 1.0 --out results/mikasa_cue_place/remember_color3-alpha1.0.txt
 
 Each expert demo's ego frames are fused as the cpu preset does (1 cm voxels, latest feature wins; --blend-alpha 0.1:
-feature_blending's EMA), with RGB as the
-feature so the colour is readable. The cue's place is the centroid of its back-projected pixels in the first frame
-that shows it (world metres). Per frame up to the choice (the frame on which the last keypose before the first
-"transport" keypose was reached): the map vertices within 3 cm of that place in x-y and over 1 cm above the table,
-and whether their mean feature (the RGB extractor's patch colour, what the policy reads; not the TSDF's fused
-colour) still says the cue's colour: its largest channel above the table's mean feature (vertices at most 1 cm up)
-is the cue's largest. A 14-pixel patch mixes a 4 cm cube with the table, so the raw colour is diluted.
+feature_blending's EMA), with RGB as the feature so the colour is readable. The cue's place is the centroid of its
+back-projected pixels in the first frame that shows it (world metres). Per frame up to the choice (the frame on
+which the last keypose before the first "transport" keypose was reached): the map vertices within 3 cm of that place
+in x-y and over 1 cm above the table, and whether their mean feature (the RGB extractor's patch colour, what the
+policy reads; not the TSDF's fused colour) still says the cue's colour: its largest channel above the table's mean
+feature (vertices at most 1 cm up) is the cue's largest. A 14-pixel patch mixes a 4 cm cube with the table, so the
+raw colour is diluted.
 """
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ import numpy as np
 from mindmap.atomic import atomic_write_text
 from mindmap.data.demo_file import read_episode
 from mindmap.data.tokens import TokenBuilder
+from mindmap.geometry import pixels_to_world
 from mindmap.tasks import get_task
 from mindmap.tasks.check_memory import cue_in_view
 from mindmap.variants import build_config
@@ -33,10 +34,7 @@ RADIUS, ABOVE = 0.03, 0.01  # metres
 def cue_place(ego, t: int) -> np.ndarray:
     """World position of the cue's pixels in frame t (OpenCV camera axes, camera-to-world)."""
     v, u = np.nonzero(ego.cue_mask[t])
-    z = ego.depth[t][v, u]
-    K = ego.intrinsics[t]
-    cam = np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z, np.ones_like(z)])
-    return (ego.cam_to_world[t] @ cam)[:3].mean(1)
+    return pixels_to_world(u, v, ego.depth[t][v, u], ego.intrinsics[t], ego.cam_to_world[t]).mean(0)
 
 
 def probe(path: Path, task: str, blend_alpha: float) -> dict:

@@ -38,7 +38,8 @@ STAGE_DEPENDENCIES = {
 # hashes as before the field existed, so caches and runs.csv rows stay valid (add new fields here).
 LATER_FIELDS = {"model.external_without_robot": False, "reconstruction.keep_decision_frames": False,
                 "model.external_grid_scale": 1, "features.append_colour": False, "task.grasp_depth": 0.0,
-                "eval.split": "test", "train.ema_decay": 0.0}
+                "eval.split": "test", "train.ema_decay": 0.0,
+                "train.augment_shift": 0.0}
 
 
 def later_fields_set(cfg: ExperimentConfig) -> list[str]:

@@ -195,12 +195,15 @@ class TrainConfig:
     # 0: off; else validate, keep and evaluate an exponential moving average of the weights with this decay
     # (mindmap/policy/ema.py); best.pt and last.pt hold the average as their model
     ema_decay: float = 0.0
+    # 0: off; else metres: each training sample's points (scene, history, target) move by one offset uniform in
+    # +-augment_shift per axis (mindmap/data/augment.py); validation is not shifted
+    augment_shift: float = 0.0
 
     SECTION: ClassVar[str] = "train"
     RANGES: ClassVar[dict] = {"iterations": count(1), "batch_size": count(1), "lr": POSITIVE, "weight_decay": Range(0),
                              "lr_decay_fraction": FRACTION, "lr_final_scale": FRACTION, "val_every": count(1),
                              "val_fraction": Range(0, 0.9), "num_threads": count(1),
-                             "ema_decay": Range(0, 0.9999)}
+                             "ema_decay": Range(0, 0.9999), "augment_shift": Range(0, 0.5)}
 
     def __post_init__(self):
         check_ranges(self)

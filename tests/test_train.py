@@ -9,7 +9,8 @@ from fixtures.synthetic_samples import SyntheticDataset
 from mindmap.data.sample import PolicyShape
 from mindmap.policy.checkpoint import build_policy, load_policy
 from mindmap.policy.ema import WeightAverage
-from mindmap.stages.train import batch_indices, make_optimizer, train
+from mindmap.data.augment import draw_shifts, shift_scene
+from mindmap.stages.train import batch_indices, make_optimizer, train, validate
 from mindmap.train import main
 from mindmap.variants import build_config
 
@@ -60,9 +61,10 @@ def test_training_is_deterministic(tmp_path):
     assert other["final_train_loss"] != a["final_train_loss"]
 
 
-@pytest.mark.parametrize("ema_decay", [0.0, 0.9])
-def test_resume_after_kill_is_identical(tmp_path, ema_decay):
-    cfg = tiny_cfg(iterations=8, val_every=3, **{"train.ema_decay": ema_decay})
+@pytest.mark.parametrize("extra", [{}, {"train.ema_decay": 0.9}, {"train.augment_shift": 0.05}])
+def test_resume_after_kill_is_identical(tmp_path, extra):
+    cfg = tiny_cfg(iterations=8, val_every=3, **extra)
+    ema_decay = cfg.train.ema_decay
     run(cfg, tmp_path / "straight")
 
     class Killed(Exception):
@@ -122,6 +124,28 @@ def test_weight_average_is_what_checkpoints_hold(tmp_path):
     assert plain["best_val_loss"] != averaged["best_val_loss"]  # validation scores the average
     policy, _ = load_policy(tmp_path / "ema", "last")
     assert_same_state(policy.state_dict(), with_ema["model"])
+
+
+def test_scene_shift_moves_every_point_by_its_row_offset():
+    batch = dict(rgbd_xyz=torch.rand(2, 5, 3), history_pos=torch.rand(2, 3, 2, 3), target_pos=torch.rand(2, 2, 3),
+                 rgbd_feat=torch.rand(2, 5, 4), target_rot6d=torch.rand(2, 2, 6))
+    shifts = draw_shifts(2, 0.05, torch.Generator().manual_seed(0))
+    assert shifts.shape == (2, 3) and shifts.abs().max() <= 0.05 and shifts.abs().min() > 0
+    out = shift_scene(batch, shifts)
+    assert torch.allclose(out["rgbd_xyz"] - batch["rgbd_xyz"], shifts[:, None].expand(2, 5, 3), atol=1e-6)
+    assert torch.allclose(out["history_pos"] - batch["history_pos"], shifts[:, None, None].expand(2, 3, 2, 3), atol=1e-6)
+    assert torch.allclose(out["target_pos"] - batch["target_pos"], shifts[:, None].expand(2, 2, 3), atol=1e-6)
+    assert out["rgbd_feat"] is batch["rgbd_feat"] and out["target_rot6d"] is batch["target_rot6d"]
+
+
+def test_scene_shift_changes_training_not_validation(tmp_path):
+    plain = run(tiny_cfg(iterations=3, val_every=3), tmp_path / "plain")
+    shifted = run(tiny_cfg(iterations=3, val_every=3, **{"train.augment_shift": 0.05}), tmp_path / "shifted")
+    first = [list(csv.DictReader((tmp_path / d / "log.csv").open()))[0]["total"] for d in ("plain", "shifted")]
+    assert first[0] != first[1]  # the first step already sees shifted points
+    policy, _ = load_policy(tmp_path / "shifted", "best")
+    torch.manual_seed(0)
+    assert validate(policy, datasets()[1], 3, 0) == pytest.approx(shifted["best_val_loss"], rel=1e-6)
 
 
 def test_optimizer_groups_and_lr_decay():

@@ -31,6 +31,7 @@ from mindmap.atomic import atomic_write_csv, atomic_write_text
 from mindmap.cache import stage_hash
 from mindmap.config import ConfigError, ExperimentConfig
 from mindmap.config_io import from_dict, load_config, save_config, to_dict, to_json
+from mindmap.data.augment import draw_shifts, shift_scene
 from mindmap.data.dataset import KeyposeDataset, load_meta
 from mindmap.data.sample import PolicyShape
 from mindmap.device import CPU, autocast, device_name, prepare, to_device
@@ -197,6 +198,8 @@ def train(cfg: ExperimentConfig, train_set, val_set, out_dir, shape: PolicyShape
             idx = batch_indices(cfg.seed, iteration, bs, len(train_set))[rows]
             batch = to_device(default_collate([train_set[i] for i in idx]), device)
             noise = {k: v[rows] for k, v in policy.draw_training_noise(bs, noise_gen).items()}
+            if cfg.train.augment_shift:  # drawn after the noise, so runs without it draw what they always drew
+                batch = shift_scene(batch, draw_shifts(bs, cfg.train.augment_shift, noise_gen)[rows])
             with autocast(device, cfg.runtime.precision):
                 losses = model(batch, noise)
             optimizer.zero_grad(set_to_none=True)

@@ -65,6 +65,17 @@ def test_finished_keys_skip_ok_and_failed_rows_are_replaced(tmp_path):
     assert finished_keys(tmp_path / "absent.csv") == {} and read_runs(tmp_path / "absent.csv") == []
 
 
+def test_a_finished_run_of_another_config_is_not_replaced(tmp_path):
+    path = tmp_path / "runs.csv"
+    append_run(path, ok("mug_in_drawer", "mindmap", 0, 9))
+    other = dict(ok("mug_in_drawer", "mindmap", 0, 4), config_hash="h2")  # two sweeps' --set into one --out
+    with pytest.raises(ValueError, match="already has mug_in_drawer mindmap seed=0 from another config"):
+        append_run(path, other)
+    assert [r["successes"] for r in read_runs(path)] == [9]
+    append_run(path, ok("mug_in_drawer", "mindmap", 0, 8))  # the same config written again replaces its row
+    assert [r["successes"] for r in read_runs(path)] == [8]
+
+
 @pytest.mark.parametrize("change, message", [
     ({"sucess_rate": 0.5}, "unknown columns ['sucess_rate']"),
     ({"git_commit": None, "_drop": "git_commit"}, "missing columns ['git_commit']"),

@@ -106,7 +106,7 @@ def test_protocol_script_is_the_cpu_sweep_for_one_run(tmp_path):
 def test_a_finished_row_from_another_config_is_an_error_not_a_skip(tmp_path, capsys):
     """After a preset or --set change, skipping the old row would table another config's number."""
     from mindmap.cache import stage_hash
-    from mindmap.report import append_run, run_row
+    from mindmap.report import append_run, remove_runs, run_row
     from mindmap.variants import build_config
     csv_path = tmp_path / "runs.csv"
     run = ["ablations", "--preset", "smoke", "--tasks", "cube_stacking", "--variants", "mindmap", "--seeds", "0",
@@ -118,6 +118,7 @@ def test_a_finished_row_from_another_config_is_an_error_not_a_skip(tmp_path, cap
     assert main(run) == 2
     assert "another config (hash 0123456789ab" in capsys.readouterr().err and csv_path.read_text() == before
     same = stage_hash(build_config("cube_stacking", "mindmap", 0, preset="smoke"), "eval")
+    remove_runs(csv_path, {("cube_stacking", "mindmap", 0)})  # the old row moved aside
     append_run(csv_path, run_row("cube_stacking", "mindmap", 0, episodes=2, successes=1, config_hash=same, **times))
     assert main(run) == 0 and "1 already finished, 0 to do" in capsys.readouterr().err
 

@@ -167,7 +167,8 @@ def finished_keys(csv_path: str | Path) -> dict[RunKey, str]:
 
 
 def append_run(csv_path: str | Path, row: dict) -> dict:
-    """Add one run to runs.csv atomically (a row with the same key is replaced); return the typed row.
+    """Add one run to runs.csv atomically (a row with the same key is replaced, unless it is a finished run of
+    another config hash: ValueError); return the typed row.
 
     Reads the existing rows, writes all of them plus the new one to a temporary file in the same
     directory, fsyncs it and os.replace()s it over the CSV, so readers and a kill at any moment see
@@ -179,7 +180,15 @@ def append_run(csv_path: str | Path, row: dict) -> dict:
     with _locked(path) as exclusive:
         if exclusive:  # without the lock a live writer's tmp file might be among them
             _remove_stale_tmp(path)
-        rows = [r for r in read_runs(path) if run_key(r) != run_key(new)]
+        rows = read_runs(path)
+        for r in rows:  # e.g. two sweeps with different --set writing into one directory at once
+            if run_key(r) == run_key(new) and r["status"] == "ok" and r["config_hash"] and new["config_hash"] \
+                    and r["config_hash"] != new["config_hash"]:
+                raise ValueError(f"{path} already has {r['task']} {r['variant']} seed={r['seed']} from another config "
+                                 f"(hash {r['config_hash']}, this run's {new['config_hash']}), written since this "
+                                 "sweep started; this run's row is not written: rerun it with another --out (its "
+                                 "stages are cached)")
+        rows = [r for r in rows if run_key(r) != run_key(new)]
         rows.append(new)
         atomic_write_text(path, _csv_text(rows))
     return new

@@ -52,8 +52,9 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args,
     else:
         outcomes = ((job[0], outcome) for job, outcome in launcher.run(pipeline.run_job, jobs))
     failures = record_outcomes(outcomes, runs, out)
-    # the table covers the whole sweep definition, so a run restricted by --variants/--tasks does not hide earlier rows
-    write_outputs(csv_path, *table_order(sweep, read_runs(csv_path)))
+    # every row of runs.csv, in the order `python -m mindmap.results` gives (a definition's where --out is named after
+    # one, e.g. results/paper), so a run restricted by --variants/--tasks hides no earlier row and verify agrees
+    write_outputs(csv_path, *table_order(out, read_runs(csv_path)))
     if failures:
         return 1
     pending = ledger.submissions(out)
@@ -175,7 +176,7 @@ def collect(out: Path, wait: bool = False) -> int:
         runs[submission.config] = (cfg, Path(submission.cache))
         handles[submission.config] = launcher.attach(submission.job_id, submission.folder)
     failures = record_outcomes(launcher.wait(handles, block=wait, cancel_on_close=False), runs, out)
-    write_outputs(out / "runs.csv", *table_order(submitted[-1].sweep, read_runs(out / "runs.csv")))
+    write_outputs(out / "runs.csv", *table_order(out, read_runs(out / "runs.csv")))
     waiting = ledger.submissions(out)
     for submission in waiting:
         print(f"  {submission.run}: job {submission.job_id} {handles[submission.config].state}")

@@ -395,6 +395,31 @@ def test_git_commit_is_dirty_for_code_changes_but_not_for_results(tmp_path):
     assert git_commit(tmp_path) == head + "-dirty"
 
 
+# ---------------------------------------------------------------- tools/paired_episodes.py
+
+def test_paired_episodes_counts_the_discordant_episodes_per_seed(tmp_path, capsys):
+    from mindmap.stages.evaluate import EpisodeResult, write_episodes_csv
+    tool = load_script(ROOT / "tools" / "paired_episodes.py")
+    wins = {"a": {0: [1, 1, 0, 0, 1], 1: [0, 0, 0, 1, 1]}, "b": {0: [1, 1, 1, 1, 0], 1: [1, 1, 0, 1, 1]}}
+    for setting, by_seed in wins.items():
+        for seed, outcomes in by_seed.items():
+            name = f"mug_in_drawer-mindmap-s{seed}-h{setting}"
+            episodes = [EpisodeResult(100 + i, bool(w), 10, 2, 1.0, "" if w else "dropped_object")
+                        for i, w in enumerate(outcomes)]
+            (tmp_path / setting / "episodes" / name).mkdir(parents=True)
+            write_episodes_csv(episodes, tmp_path / setting / "episodes" / name / "episodes.csv")
+            append_run(tmp_path / setting / "runs.csv", run_row(
+                "mug_in_drawer", "mindmap", seed, split="dev", episodes=5, successes=sum(outcomes),
+                train_time_s=1.0, eval_time_s=1.0, config_hash=f"h{setting}", git_commit="c"))
+    assert tool.main([str(tmp_path / "a"), str(tmp_path / "b")]) == 0
+    out = capsys.readouterr().out
+    assert "| mug_in_drawer | mindmap | 0 | 3/5 | 4/5 | 1 | 2 | 1 |" in out  # episodes 2, 3 only B; 4 only A
+    assert "| mug_in_drawer | mindmap | 1 | 2/5 | 4/5 | 0 | 2 | 0.5 |" in out
+    assert "+30.0 points; pooled episodes only A 1, only B 4" in out and "paired t-test" in out
+    assert tool.main([str(tmp_path / "a"), str(tmp_path / "missing")]) == 2
+    assert "no runs.csv" in capsys.readouterr().err
+
+
 # ---------------------------------------------------------------- tools/rollout_strip.py
 
 def _rollout_strip():

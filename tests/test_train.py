@@ -133,13 +133,14 @@ def test_scene_shift_moves_every_point_by_its_row_offset():
     assert shifts.shape == (2, 3) and shifts.abs().max() <= 0.05 and shifts.abs().min() > 0
     out = shift_scene(batch, shifts)
     assert torch.allclose(out["rgbd_xyz"] - batch["rgbd_xyz"], shifts[:, None].expand(2, 5, 3), atol=1e-6)
-    assert torch.allclose(out["history_pos"] - batch["history_pos"], shifts[:, None, None].expand(2, 3, 2, 3), atol=1e-6)
+    moved = shifts[:, None, None].expand(2, 3, 2, 3)
+    assert torch.allclose(out["history_pos"] - batch["history_pos"], moved, atol=1e-6)
     assert torch.allclose(out["target_pos"] - batch["target_pos"], shifts[:, None].expand(2, 2, 3), atol=1e-6)
     assert out["rgbd_feat"] is batch["rgbd_feat"] and out["target_rot6d"] is batch["target_rot6d"]
 
 
 def test_scene_shift_changes_training_not_validation(tmp_path):
-    plain = run(tiny_cfg(iterations=3, val_every=3), tmp_path / "plain")
+    run(tiny_cfg(iterations=3, val_every=3), tmp_path / "plain")
     shifted = run(tiny_cfg(iterations=3, val_every=3, **{"train.augment_shift": 0.05}), tmp_path / "shifted")
     first = [list(csv.DictReader((tmp_path / d / "log.csv").open()))[0]["total"] for d in ("plain", "shifted")]
     assert first[0] != first[1]  # the first step already sees shifted points

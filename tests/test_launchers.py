@@ -1,5 +1,6 @@
 """Launchers: the local one in-process and with 2 spawned processes, the slurm one through submitit's
 local executor running real subprocess jobs; a failing job yields its exception, the others succeed."""
+import json
 import os
 import sys
 from pathlib import Path
@@ -166,11 +167,14 @@ def test_a_sweep_follows_its_submitted_jobs_and_submits_only_what_failed(tmp_pat
     from mindmap.sweeps.launchers import SlurmJobError
     from mindmap.variants import build_config
     job = (to_json(build_config("cube_stacking", preset="smoke")), str(tmp_path / "cache"), ())
-    run = lambda launcher, detach: list(cluster_outcomes(launcher, [job], tmp_path, {"name": "s"}, tmp_path, detach))  # noqa: E731
+    run = lambda launcher, detach: list(cluster_outcomes(launcher, [job], tmp_path, tmp_path, detach))  # noqa: E731
     first = FakeCluster()
     assert run(first, detach=True) == [] and len(first.submitted) == 1  # detached: submitted, nothing waited for
     (entry,) = ledger.submissions(tmp_path)
     assert entry.job_id == "0" and entry.config == job[0] and entry.cache == str(tmp_path.resolve())
+    (written,) = (tmp_path / ledger.LEDGER_DIR).glob("*.json")  # one written before 2026-12-24 also held "sweep"
+    written.write_text(json.dumps(dict(json.loads(written.read_text()), sweep={"name": "s"})))
+    assert ledger.submissions(tmp_path) == [entry]
     running = FakeCluster()
     assert run(running, detach=True) == [] and running.submitted == []  # still running: followed, not resubmitted
     cancelled = SlurmJobError("slurm job 0 ended CANCELLED by 0 without a result")

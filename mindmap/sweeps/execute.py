@@ -48,7 +48,7 @@ def execute(sweep: dict, configs: list[ExperimentConfig], args,
     runs = {to_json(c): (c, args.cache) for c in todo}
     jobs = [(cfg_json, str(args.cache), earlier[cfg_json]) for cfg_json in runs]
     if hasattr(launcher, "submit"):  # a cluster: jobs have ids, may outlive this process, and can run detached
-        outcomes = cluster_outcomes(launcher, jobs, out, sweep, args.cache, args.detach)
+        outcomes = cluster_outcomes(launcher, jobs, out, args.cache, args.detach)
     else:
         outcomes = ((job[0], outcome) for job, outcome in launcher.run(pipeline.run_job, jobs))
     failures = record_outcomes(outcomes, runs, out)
@@ -107,7 +107,7 @@ def record_outcomes(outcomes: Iterator, runs: dict[str, tuple[ExperimentConfig, 
     return failures
 
 
-def cluster_outcomes(launcher, jobs: list[tuple], out: Path, sweep: dict, cache: Path,
+def cluster_outcomes(launcher, jobs: list[tuple], out: Path, cache: Path,
                      detach: bool) -> Iterator[tuple[str, object]]:
     """(config JSON, outcome) of every job, on a launcher with job ids. A run submitted before (out/submitted/)
     is followed, not submitted again, unless its job has ended in failure: that failure is recorded and the run
@@ -129,7 +129,7 @@ def cluster_outcomes(launcher, jobs: list[tuple], out: Path, sweep: dict, cache:
         if follow:
             ledger.record(out, ledger.Submission(run=run_name(from_json(job[0])), job_id=handle.job_id,
                                                  folder=launcher.folder, config=job[0],
-                                                 cache=str(Path(cache).resolve()), sweep=sweep))
+                                                 cache=str(Path(cache).resolve())))
         handles[job[0]] = handle
     if detach:
         console.info(f"{len(handles)} run(s) on the cluster; gather them with "

@@ -21,7 +21,6 @@ class Submission:
     folder: str  # submitit's folder (absolute)
     config: str  # the run's config JSON
     cache: str  # the stage cache the job writes (absolute)
-    sweep: dict  # the sweep definition, for the table's order
 
 
 def record(out: Path, submission: Submission) -> None:
@@ -33,7 +32,9 @@ def record(out: Path, submission: Submission) -> None:
 def submissions(out: Path) -> list[Submission]:
     """Every run of `out` submitted and not yet collected, oldest first."""
     paths = sorted((Path(out) / LEDGER_DIR).glob("*.json"), key=lambda p: p.stat().st_mtime)
-    return [Submission(**json.loads(path.read_text())) for path in paths]
+    entries = [json.loads(path.read_text()) for path in paths]
+    entries = [{k: v for k, v in e.items() if k != "sweep"} for e in entries]  # a field written until 2026-12-24
+    return [Submission(**e) for e in entries]
 
 
 def forget(out: Path, run: str) -> None:

@@ -415,7 +415,8 @@ def test_paired_episodes_counts_the_discordant_episodes_per_seed(tmp_path, capsy
     out = capsys.readouterr().out
     assert "| mug_in_drawer | mindmap | 0 | 3/5 | 4/5 | 1 | 2 | 1 |" in out  # episodes 2, 3 only B; 4 only A
     assert "| mug_in_drawer | mindmap | 1 | 2/5 | 4/5 | 0 | 2 | 0.5 |" in out
-    assert "+30.0 points; pooled episodes only A 1, only B 4" in out and "paired t-test" in out
+    assert "mug_in_drawer mindmap, B - A over 2 seed(s): +30.0 points; pooled episodes only A 1, only B 4" in out
+    assert "paired t-test" in out
     assert tool.main([str(tmp_path / "a"), str(tmp_path / "missing")]) == 2
     assert "no runs.csv" in capsys.readouterr().err
 

@@ -45,7 +45,7 @@ def paired_markdown(a_dir: Path, b_dir: Path) -> str:
         raise ValueError(f"{a_dir} and {b_dir} share no finished (task, variant, seed) run")
     lines = [f"A = {a_dir}, B = {b_dir}", "", "| task | variant | seed | A | B | only A | only B | McNemar p |",
              "|---|---|---|---|---|---|---|---|"]
-    rates, pooled = [], [0, 0]
+    groups: dict[tuple, list] = {}  # (task, variant) -> per seed (rate A, rate B, only A, only B)
     for key in keys:
         if a[key].keys() != b[key].keys():
             raise ValueError(f"{' '.join(map(str, key))}: the two runs were evaluated on different episodes")
@@ -53,17 +53,20 @@ def paired_markdown(a_dir: Path, b_dir: Path) -> str:
         only_b = sum(b[key][s] and not a[key][s] for s in a[key])
         n = len(a[key])
         wins_a, wins_b = sum(a[key].values()), sum(b[key].values())
-        rates.append((wins_a / n, wins_b / n))
-        pooled[0], pooled[1] = pooled[0] + only_a, pooled[1] + only_b
+        groups.setdefault(key[:2], []).append((wins_a / n, wins_b / n, only_a, only_b))
         lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {wins_a}/{n} | {wins_b}/{n} | {only_a} | {only_b} | "
                      f"{mcnemar_p(only_a, only_b):.2g} |")
-    difference = 100 * sum(rb - ra for ra, rb in rates) / len(rates)
-    lines += ["", f"B - A over {len(rates)} seed(s): {difference:+.1f} points; pooled episodes only A {pooled[0]}, "
-              f"only B {pooled[1]} (McNemar p {mcnemar_p(*pooled):.2g}, as if every episode were independent)"]
-    if len(rates) > 1:
-        from scipy.stats import ttest_rel
-        p = ttest_rel([rb for _, rb in rates], [ra for ra, _ in rates]).pvalue
-        lines[-1] += f"; paired t-test on the per-seed rates p {p:.2g}"
+    lines.append("")
+    for (task, variant), seeds in groups.items():
+        difference = 100 * sum(rb - ra for ra, rb, _, _ in seeds) / len(seeds)
+        only = [sum(s[2] for s in seeds), sum(s[3] for s in seeds)]
+        line = (f"{task} {variant}, B - A over {len(seeds)} seed(s): {difference:+.1f} points; pooled episodes only A "
+                f"{only[0]}, only B {only[1]} (McNemar p {mcnemar_p(*only):.2g}, as if every episode were independent)")
+        if len(seeds) > 1:
+            from scipy.stats import ttest_rel
+            p = ttest_rel([s[1] for s in seeds], [s[0] for s in seeds]).pvalue
+            line += f"; paired t-test on the per-seed rates p {p:.2g}"
+        lines.append(line)
     return "\n".join(lines) + "\n"
 
 

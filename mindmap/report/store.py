@@ -13,6 +13,7 @@ import subprocess
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text, csv_text
+from mindmap.errors import UsageError
 from mindmap.locks import exclusive_lock
 
 # device: where the run trained ("cpu", "cuda:0 (card)"), with ", eval on ..." when it evaluated elsewhere;
@@ -168,7 +169,7 @@ def finished_keys(csv_path: str | Path) -> dict[RunKey, str]:
 
 def append_run(csv_path: str | Path, row: dict) -> dict:
     """Add one run to runs.csv atomically (a row with the same key is replaced, unless it is a finished run of
-    another config hash: ValueError); return the typed row.
+    another config hash: UsageError); return the typed row.
 
     Reads the existing rows, writes all of them plus the new one to a temporary file in the same
     directory, fsyncs it and os.replace()s it over the CSV, so readers and a kill at any moment see
@@ -184,7 +185,7 @@ def append_run(csv_path: str | Path, row: dict) -> dict:
         for r in rows:  # e.g. two sweeps with different --set writing into one directory at once
             if run_key(r) == run_key(new) and r["status"] == "ok" and r["config_hash"] and new["config_hash"] \
                     and r["config_hash"] != new["config_hash"]:
-                raise ValueError(f"{path} already has {r['task']} {r['variant']} seed={r['seed']} from another config "
+                raise UsageError(f"{path} already has {r['task']} {r['variant']} seed={r['seed']} from another config "
                                  f"(hash {r['config_hash']}, this run's {new['config_hash']}), written since this "
                                  "sweep started; this run's row is not written: rerun it with another --out (its "
                                  "stages are cached)")

@@ -79,10 +79,7 @@ def record_outcome(cfg: ExperimentConfig, outcome, out: Path, cache: Path) -> di
         # before the row is written, so a kill never leaves a row without its episodes
         pipeline.archive_episodes(cfg, cache, out / "episodes")
         archive_manifest(stage_dir(cfg, cache, "demos"), out / "demo_manifests")
-    try:
-        append_run(out / "runs.csv", row)
-    except ValueError as err:  # another config's row for the same run, written while this sweep ran
-        raise ConfigError(str(err)) from None
+    append_run(out / "runs.csv", row)  # UsageError (exit 2) if another sweep wrote another config's row meanwhile
     ledger.forget(out, run_name(cfg))
     return row
 

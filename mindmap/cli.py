@@ -26,7 +26,7 @@ def add_verbosity_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_config_arguments(parser: argparse.ArgumentParser, default_preset: str = "cpu") -> None:
     parser.add_argument("--preset", default=default_preset,
-                        help=f"run size: smoke | cpu | paper (or a registered one; default {default_preset})")
+                        help=f"run size: smoke | cpu | cpu_long | paper (or a registered one; default {default_preset})")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                         help="config override, repeatable, e.g. --set train.iterations=500")
     parser.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE_OR_PATH",

@@ -267,7 +267,7 @@ class ExperimentConfig:
     runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
     seed: int = 0                     # training seed (weights, batches, diffusion noise)
     variant: str = "mindmap"          # the registered variant that built this config (mindmap/variants.py)
-    preset: str = "paper"             # the registered preset it started from: paper, cpu, smoke
+    preset: str = "paper"             # the registered preset it started from: paper, cpu, cpu_long, smoke
 
     def __post_init__(self):
         if not count(0).allows(self.seed):

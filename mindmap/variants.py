@@ -95,11 +95,20 @@ def cpu(cfg):  # real results on a 2-core machine within hours
 # each of these many more, warm-started from the stage before (its weights; a fresh AdamW and LR decay). The cpu
 # tables were made so: 3000 iterations stopped while the loss still fell steeply, and the second stage restarts the
 # learning-rate decay (docs/findings.md, section 11).
-WARM_START_ITERATIONS = {"cpu": (9000,)}
+WARM_START_ITERATIONS = {"cpu": (9000,), "cpu_long": (9000, 12000)}
 # Per task, where a task needs more. cube_stacking, two pick-and-places in one episode (the expert uses 426 of
 # its 500 steps), 48,000 in all: at 12,000 and 24,000 no variant stacked a cube (0 of 150, 0 of 50), at 48,000
 # mindmap 7/50 and diffuser_actor 0/50 (results/cube_48k; docs/findings.md, section 4); every variant trains alike.
-TASK_WARM_START_ITERATIONS = {("cpu", "cube_stacking"): (9000, 12000, 24000)}
+TASK_WARM_START_ITERATIONS = {("cpu", "cube_stacking"): (9000, 12000, 24000),
+                              ("cpu_long", "cube_stacking"): (9000, 12000, 24000)}
+
+
+@preset("cpu_long")
+def cpu_long(cfg):  # the cpu preset trained twice as long: 24,000 iterations (cube_stacking 48,000, as in cpu)
+    # Its configs are cpu's, so every stage hash, cached stage and cube_stacking row is shared with cpu; only the
+    # schedule above differs. On mug_in_drawer's dev episodes 24,000 iterations took mindmap from 63 to 86 % over
+    # three seeds and diffuser_actor seed 0 from 12 to 34 % (results/levers-dev; docs/findings.md, section 13).
+    return cpu(cfg)
 
 
 def warm_start_schedule(preset: str, task: str) -> tuple[int, ...]:

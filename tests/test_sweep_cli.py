@@ -61,6 +61,24 @@ def test_cpu_cube_stacking_trains_48000_iterations_as_the_published_runs():
         assert warm_start_iterations(stages[-1]) == (24000, True)  # its history, also without the cache
 
 
+def test_cpu_long_trains_one_stage_more_than_cpu_on_its_checkpoints():
+    """cpu_long is cpu with a 12,000-iteration stage more (cube_stacking alike with cpu): its first stages are cpu's
+    directories, so it starts from cpu's cached checkpoints, and its cube rows are cpu's."""
+    from mindmap.cache import stage_dir, stage_hash
+    from mindmap.sweeps.warm_start import training_stages
+    from mindmap.variants import build_config, warm_start_schedule
+    chains = {}
+    for preset in ("cpu", "cpu_long"):
+        cfg = build_config("mug_in_drawer", "mindmap", seed=1, preset=preset)
+        chains[preset] = training_stages(cfg, warm_start_schedule(preset, "mug_in_drawer"), Path("runs"))
+    assert [c.train.iterations for c in chains["cpu_long"]] == [3000, 9000, 12000]
+    assert [stage_dir(c, Path("runs"), "train") for c in chains["cpu_long"][:2]] == [
+        stage_dir(c, Path("runs"), "train") for c in chains["cpu"]]
+    cube = [training_stages(build_config("cube_stacking", "mindmap", preset=p), warm_start_schedule(p, "cube_stacking"),
+                            Path("runs"))[-1] for p in ("cpu", "cpu_long")]
+    assert stage_hash(cube[0], "eval") == stage_hash(cube[1], "eval")
+
+
 def test_dry_run_hashes_differ_per_run(capsys):
     main(["ablations", "--dry-run"])
     hashes = [line.split("hash=")[1] for line in capsys.readouterr().out.splitlines() if "hash=" in line]

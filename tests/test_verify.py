@@ -71,3 +71,17 @@ def test_where_a_run_computed_is_not_a_config_difference(copy):
     data["eval"]["max_steps"] += 1  # anything else is another experiment
     config.write_text(json.dumps(data))
     assert any("mug_in_drawer-recon_only-s1" in p for p in verify([copy / "ablations"]))
+
+
+def test_a_directory_named_for_a_preset_is_held_to_that_preset(copy):
+    """results/paper-cpu_long holds cpu_long's protocol: cube_stacking's cpu rows are its own (the same 48,000
+    iterations), a mug row trained cpu's 12,000 iterations is not, and its table is in the paper sweep's order."""
+    longer = copy / "paper-cpu_long"
+    shutil.copytree(copy / "paper", longer)
+    problems = verify([longer])
+    assert not any("cube_stacking" in p for p in problems)
+    assert any("mug_in_drawer-mindmap-s0" in p and "the protocol builds" in p for p in problems)
+    assert main([str(longer / "runs.csv")]) == 0  # rewrites table.md, titled by its directory
+    assert not any("table.md" in p for p in verify([longer]))
+    header = next(line for line in (longer / "table.md").read_text().splitlines() if line.startswith("| variant"))
+    assert header in (copy / "paper" / "table.md").read_text()  # the paper sweep's column order

@@ -14,7 +14,7 @@ from mindmap.config import RuntimeConfig
 from mindmap.config_io import load_config, to_dict
 from mindmap.errors import ConfigError
 from mindmap.registry import RegistryError
-from mindmap.report.paper import CPU_PRESET, comparison_markdown, load_sweeps
+from mindmap.report.paper import comparison_markdown, comparison_name, load_sweeps, sweep_preset
 from mindmap.report.store import read_runs, run_key
 from mindmap.report.tables import table_markdown
 from mindmap.stages.evaluate import read_episodes_csv
@@ -23,14 +23,12 @@ from mindmap.sweeps.warm_start import stage_schedule, training_stages
 from mindmap.variants import build_config
 
 PROTOCOL_SEEDS = (0, 1, 2)
-PROTOCOL_PRESET = "cpu"
-COMPARISON = "paper_comparison.md"  # beside the published sweeps' directories
 
 
-def protocol_config(row: dict):
-    """The config the published protocol runs for this row: the cpu preset, trained in its warm-started stages."""
-    cfg = build_config(row["task"], row["variant"], row["seed"], PROTOCOL_PRESET)
-    return training_stages(cfg, stage_schedule(None, PROTOCOL_PRESET, row["task"]), Path("runs"))[-1]
+def protocol_config(row: dict, preset: str):
+    """The config the published protocol runs for this row: the preset, trained in its warm-started stages."""
+    cfg = build_config(row["task"], row["variant"], row["seed"], preset)
+    return training_stages(cfg, stage_schedule(None, preset, row["task"]), Path("runs"))[-1]
 
 
 def _without_seed(cfg) -> dict:
@@ -40,8 +38,9 @@ def _without_seed(cfg) -> dict:
 
 
 def check_rows(directory: Path) -> list[str]:
-    """One line per problem found in directory/runs.csv against directory/episodes/."""
-    problems, cells = [], {}
+    """One line per problem found in directory/runs.csv against directory/episodes/ (the protocol: the preset its
+    name says, results/paper-<preset>, else cpu)."""
+    problems, cells, preset = [], {}, sweep_preset(directory)
     rows = read_runs(directory / "runs.csv")
     keys = [run_key(r) for r in rows]
     if len(set(keys)) != len(keys):
@@ -57,7 +56,7 @@ def check_rows(directory: Path) -> list[str]:
         if row["seed"] not in PROTOCOL_SEEDS:
             problems.append(f"{where}: seed {row['seed']}, the protocol's are {PROTOCOL_SEEDS}")
         try:
-            protocol = protocol_config(row)
+            protocol = protocol_config(row, preset)
         except (ConfigError, RegistryError) as err:
             problems.append(f"{where}: no protocol config ({err})")
             protocol = None
@@ -102,14 +101,15 @@ def check_table(directory: Path) -> list[str]:
                                      f"{directory / 'runs.csv'} rewrites it)"]
 
 
-def check_comparison(root: Path) -> list[str]:
-    """root/paper_comparison.md must be what tools/reproduce_paper_table.py writes from root's rows."""
-    path = root / COMPARISON
+def check_comparison(root: Path, preset: str) -> list[str]:
+    """root/paper_comparison[-<preset>].md must be what tools/reproduce_paper_table.py writes from root's rows."""
+    path = root / comparison_name(preset)
     if not path.is_file():
         return []
-    fresh = comparison_markdown(load_sweeps(root, CPU_PRESET))
+    fresh = comparison_markdown(load_sweeps(root, preset))
     return [] if fresh == path.read_text(encoding="utf-8") else [
-        f"{path}: differs from what the rows give (tools/reproduce_paper_table.py --from {root} --out {path})"]
+        f"{path}: differs from what the rows give (tools/reproduce_paper_table.py --from {root} --preset {preset} "
+        f"--out {path})"]
 
 
 def verify(directories: list[Path]) -> list[str]:
@@ -119,6 +119,6 @@ def verify(directories: list[Path]) -> list[str]:
         if not (directory / "runs.csv").is_file():
             raise ConfigError(f"{directory}: no runs.csv; expected a published results directory")
         problems += check_rows(directory) + check_table(directory)
-    for root in dict.fromkeys(Path(d).parent for d in directories):
-        problems += check_comparison(root)
+    for root, preset in dict.fromkeys((Path(d).parent, sweep_preset(d)) for d in directories):
+        problems += check_comparison(root, preset)
     return problems

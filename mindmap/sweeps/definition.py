@@ -6,6 +6,7 @@ from pathlib import Path
 
 from mindmap.config import ExperimentConfig
 from mindmap.errors import ConfigError
+from mindmap.registry import PRESETS
 from mindmap.variants import build_config
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "experiments"
@@ -59,11 +60,12 @@ def plan_runs(sweep: dict, preset: str, overrides: list[str], tasks=None, varian
 
 def table_order(sweep: dict | str | Path, rows: list[dict]) -> tuple[list[str] | None, list[str] | None]:
     """(variants, tasks) for a table: the sweep definition's order (given, or the one a results directory is named
-    after: results/paper -> paper.json), then any others in order of appearance; (None, None) when no sweep
-    definition has that name."""
+    after: results/paper or results/paper-<a registered preset> -> paper.json), then any others in order of
+    appearance; (None, None) when no sweep definition has that name."""
     if not isinstance(sweep, dict):
+        name, _, preset = Path(sweep).name.partition("-")
         try:
-            sweep = load_sweep(Path(sweep).name)
+            sweep = load_sweep(name if preset in PRESETS else Path(sweep).name)
         except ConfigError:
             return None, None
     return (list(dict.fromkeys(sweep["variants"] + [r["variant"] for r in rows])),

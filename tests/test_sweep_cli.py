@@ -119,6 +119,11 @@ def test_protocol_script_is_the_cpu_sweep_for_one_run(tmp_path):
     swept = run_cli("paper", "--preset", "cpu", "--tasks", "mug_in_drawer", "--variants", "mindmap", "--seeds", "0",
                     "--dry-run")
     assert one.stdout == swept.stdout and "hash=" in one.stdout
+    longer = subprocess.run(["bash", str(script), "paper", "mug_in_drawer", "mindmap", "0", "--dry-run"], cwd=root,
+                            env={**env, "PRESET": "cpu_long"}, capture_output=True, text=True)
+    swept = run_cli("paper", "--preset", "cpu_long", "--tasks", "mug_in_drawer", "--variants", "mindmap", "--seeds",
+                    "0", "--dry-run")
+    assert longer.returncode == 0 and longer.stdout == swept.stdout != one.stdout
 
 
 def test_a_finished_row_from_another_config_is_an_error_not_a_skip(tmp_path, capsys):

@@ -1,11 +1,12 @@
 """The published tables follow from their evidence (python -m mindmap.results verify), and the check can fail."""
 import json
+import re
 import shutil
 from pathlib import Path
 
 import pytest
 
-from mindmap.report.paper import SUPERSEDED
+from mindmap.report.paper import SUPERSEDED, comparison_for
 from mindmap.report.verify import verify
 from mindmap.results import main
 
@@ -15,6 +16,7 @@ PUBLISHED = [ROOT / "results" / "paper", ROOT / "results" / "ablations"]
 
 def test_the_committed_tables_follow_from_their_episodes():
     assert verify(PUBLISHED) == []  # every row with its episodes, since 2026-12-21
+    assert verify([ROOT / "results" / f"{directory.name}-cpu_long" for directory in PUBLISHED]) == []
 
 
 @pytest.fixture
@@ -85,3 +87,26 @@ def test_a_directory_named_for_a_preset_is_held_to_that_preset(copy):
     assert not any("table.md" in p for p in verify([longer]))
     header = next(line for line in (longer / "table.md").read_text().splitlines() if line.startswith("| variant"))
     assert header in (copy / "paper" / "table.md").read_text()  # the paper sweep's column order
+
+
+def test_a_preset_comparison_shows_the_cpu_means_and_verifies(copy):
+    """paper_comparison-cpu_long.md: each of cpu_long's cells followed by the cpu preset's mean (cube_stacking's
+    the same runs, so the same mean; a cell cpu_long lacks shows only cpu's), checked by verify like the cpu one."""
+    for sweep in ("paper", "ablations"):
+        longer = copy / f"{sweep}-cpu_long"
+        longer.mkdir()
+        lines = (copy / sweep / "runs.csv").read_text().splitlines()
+        cube = [row for row in lines if row.startswith("cube_stacking,")]
+        (longer / "runs.csv").write_text("\n".join([lines[0], *cube]) + "\n")
+        for run in (copy / sweep / "episodes").glob("cube_stacking-*"):
+            shutil.copytree(run, longer / "episodes" / run.name)
+        assert main([str(longer / "runs.csv")]) == 0
+    text = comparison_for(copy, "cpu_long")
+    assert re.search(r"\| (\d+) % ± [^|]*; cpu \1 % \|", text) and re.search(r"\| –; cpu \d+ % \|", text)
+    assert "paper-success1" not in text  # superseded rows are the cpu preset's
+    path = copy / "paper_comparison-cpu_long.md"
+    path.write_text(text)
+    directories = [copy / "paper-cpu_long", copy / "ablations-cpu_long"]
+    assert verify(directories) == []
+    path.write_text(text.replace("; cpu ", "; cpu 1", 1))
+    assert any("paper_comparison-cpu_long.md: differs" in p for p in verify(directories))

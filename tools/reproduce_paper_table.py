@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
-from mindmap.report.paper import CPU_PRESET, comparison_markdown, load_sweeps, sweep_dir
+from mindmap.report.paper import CPU_PRESET, comparison_for, sweep_dir
 
 
 def run_sweeps(root: Path, preset: str, extra: list[str]) -> int:
@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         code = run_sweeps(args.results, args.preset, extra)
     root = args.source if args.source is not None else args.results
     try:
-        text = comparison_markdown(load_sweeps(root, args.preset))
+        text = comparison_for(root, args.preset)
     except ValueError as err:  # a corrupt or foreign runs.csv
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -82,10 +82,10 @@ def comparison_name(preset: str) -> str:
 # ---------------------------------------------------------------- reading and merging rows
 
 def load_sweeps(root: Path, preset: str) -> dict[str, tuple[Path, list[dict]]]:
-    """{sweep: (csv path, rows)} for the paper and ablations sweeps, then SUPERSEDED's; rows [] when the CSV
-    is absent."""
+    """{sweep: (csv path, rows)} for the paper and ablations sweeps, then SUPERSEDED's (cpu rows only); rows []
+    when the CSV is absent."""
     loaded = {}
-    for sweep in ("paper", "ablations", *SUPERSEDED):
+    for sweep in ("paper", "ablations", *(SUPERSEDED if preset == CPU_PRESET else ())):
         path = sweep_dir(root, sweep, preset) / "runs.csv"
         loaded[sweep] = (path, report.read_runs(path))
     return loaded
@@ -124,10 +124,12 @@ def published_cell(value: int | None, humanoid: int | None = None) -> str:
     return text + (f" (humanoid {humanoid} %)" if humanoid is not None else "")
 
 
-def table_markdown(table: PaperTable, rows: list[dict], notes: list[str]) -> str:
-    """One comparison table: per column our cell (mean ± std [Wilson] {seeds}) beside the published value."""
+def table_markdown(table: PaperTable, rows: list[dict], notes: list[str], previous: list[dict] | None = None) -> str:
+    """One comparison table: per column our cell (mean ± std [Wilson] {seeds}) beside the published value, and
+    where `previous` (the cpu preset's rows) has that cell, its mean after it."""
     variants = [v for v, _ in table.rows]
     ours = report.aggregate(rows, variants, list(table.tasks))
+    before = report.aggregate(previous, variants, list(table.tasks)) if previous is not None else None
     humanoid = [t for t in table.tasks if t in HUMANOID_TASKS]
     # the paper's average column also gives the humanoid-only average, where the table mixes both kinds
     ours_humanoid = report.aggregate(rows, variants, humanoid) if 0 < len(humanoid) < len(table.tasks) else None
@@ -145,6 +147,11 @@ def table_markdown(table: PaperTable, rows: list[dict], notes: list[str]) -> str
         else:
             our_cells = [_our_average(ours, ours_humanoid, variant, len(table.tasks))]
             our_cells += [report.format_cell(ours.cells[(variant, t)]) for t in table.tasks]
+            if before is not None:  # an average only beside an average over the same tasks
+                whole = ours.average_tasks[variant] == len(table.tasks)
+                cells = [before.average[variant] if whole else None] + [before.cells[(variant, t)] for t in table.tasks]
+                our_cells = [o + (f"; {CPU_PRESET} {report.percent(c.mean)} %" if c and c.has_data else "")
+                             for o, c in zip(our_cells, cells)]
             missing += _missing_cells(ours, variant, table.tasks)
         pairs = [f"{o} | {p}" for o, p in zip(our_cells, paper_cells)]
         lines.append(f"| {label} | " + " | ".join(pairs) + " |")
@@ -189,13 +196,22 @@ LEGEND = ("Ours: mean success over seeds ± sample std over seeds [95 % Wilson i
           "so compare trends and orderings, not absolute values.")
 
 
-def comparison_markdown(loaded: dict) -> str:
-    """Both tables, the sources they were read from, and the legend."""
+def comparison_markdown(loaded: dict, previous: dict | None = None) -> str:
+    """Both tables, the sources they were read from, and the legend; with `previous` (load_sweeps of the cpu
+    preset), each of our cells followed by the cpu preset's mean."""
     # the last three parts of each path (results/paper/runs.csv), as when run from the repository's root
     sources = [f"- {sweep}: {Path(*path.parts[-3:])}" + ("" if rows else " (not found or empty)")
                for sweep, (path, rows) in loaded.items()]
-    parts = ["# mindmap: our results beside the published ones", "", LEGEND, "", "Sources:", *sources, ""]
+    legend = LEGEND + ("" if previous is None else f" `; {CPU_PRESET} N %`: the cell's mean at the {CPU_PRESET} "
+                       f"preset (results/paper, results/ablations), the previous preset.")
+    parts = ["# mindmap: our results beside the published ones", "", legend, "", "Sources:", *sources, ""]
     for table in TABLES:
         rows, notes = rows_for(table, loaded)
-        parts.append(table_markdown(table, rows, notes))
+        parts.append(table_markdown(table, rows, notes, None if previous is None else rows_for(table, previous)[0]))
     return "\n".join(parts)
+
+
+def comparison_for(root: Path, preset: str) -> str:
+    """The comparison of a preset's tables under root; a preset other than cpu shows the cpu means beside its own."""
+    previous = None if preset == CPU_PRESET else load_sweeps(root, CPU_PRESET)
+    return comparison_markdown(load_sweeps(root, preset), previous)

@@ -14,7 +14,7 @@ from mindmap.config import RuntimeConfig
 from mindmap.config_io import load_config, to_dict
 from mindmap.errors import ConfigError
 from mindmap.registry import RegistryError
-from mindmap.report.paper import comparison_markdown, comparison_name, load_sweeps, sweep_preset
+from mindmap.report.paper import comparison_for, comparison_name, sweep_preset
 from mindmap.report.store import read_runs, run_key
 from mindmap.report.tables import table_markdown
 from mindmap.stages.evaluate import read_episodes_csv
@@ -106,7 +106,7 @@ def check_comparison(root: Path, preset: str) -> list[str]:
     path = root / comparison_name(preset)
     if not path.is_file():
         return []
-    fresh = comparison_markdown(load_sweeps(root, preset))
+    fresh = comparison_for(root, preset)
     return [] if fresh == path.read_text(encoding="utf-8") else [
         f"{path}: differs from what the rows give (tools/reproduce_paper_table.py --from {root} --preset {preset} "
         f"--out {path})"]

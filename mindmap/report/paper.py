@@ -68,12 +68,6 @@ def sweep_dir(root: Path, sweep: str, preset: str) -> Path:
     return root / (sweep if preset == CPU_PRESET else f"{sweep}-{preset}")
 
 
-def sweep_preset(directory: Path) -> str:
-    """The preset whose rows a directory named by sweep_dir holds: results/paper -> cpu, paper-cpu_long -> cpu_long."""
-    _, dash, preset = Path(directory).name.partition("-")
-    return preset if dash else CPU_PRESET
-
-
 def comparison_name(preset: str) -> str:
     """The comparison's file beside the sweeps: paper_comparison.md for cpu, paper_comparison-<preset>.md else."""
     return "paper_comparison.md" if preset == CPU_PRESET else f"paper_comparison-{preset}.md"

@@ -14,11 +14,11 @@ from mindmap.config import RuntimeConfig
 from mindmap.config_io import load_config, to_dict
 from mindmap.errors import ConfigError
 from mindmap.registry import RegistryError
-from mindmap.report.paper import comparison_for, comparison_name, sweep_preset
+from mindmap.report.paper import CPU_PRESET, comparison_for, comparison_name
 from mindmap.report.store import read_runs, run_key
 from mindmap.report.tables import table_markdown
 from mindmap.stages.evaluate import read_episodes_csv
-from mindmap.sweeps.definition import table_order
+from mindmap.sweeps.definition import named_sweep, table_order
 from mindmap.sweeps.warm_start import stage_schedule, training_stages
 from mindmap.variants import build_config
 
@@ -40,7 +40,7 @@ def _without_seed(cfg) -> dict:
 def check_rows(directory: Path) -> list[str]:
     """One line per problem found in directory/runs.csv against directory/episodes/ (the protocol: the preset its
     name says, results/paper-<preset>, else cpu)."""
-    problems, cells, preset = [], {}, sweep_preset(directory)
+    problems, cells, preset = [], {}, named_sweep(directory)[1] or CPU_PRESET
     rows = read_runs(directory / "runs.csv")
     keys = [run_key(r) for r in rows]
     if len(set(keys)) != len(keys):
@@ -119,6 +119,6 @@ def verify(directories: list[Path]) -> list[str]:
         if not (directory / "runs.csv").is_file():
             raise ConfigError(f"{directory}: no runs.csv; expected a published results directory")
         problems += check_rows(directory) + check_table(directory)
-    for root, preset in dict.fromkeys((Path(d).parent, sweep_preset(d)) for d in directories):
+    for root, preset in dict.fromkeys((Path(d).parent, named_sweep(d)[1] or CPU_PRESET) for d in directories):
         problems += check_comparison(root, preset)
     return problems

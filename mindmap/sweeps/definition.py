@@ -58,14 +58,21 @@ def plan_runs(sweep: dict, preset: str, overrides: list[str], tasks=None, varian
             for t in tasks for v in variants for s in seeds]
 
 
+def named_sweep(directory: str | Path) -> tuple[str, str | None]:
+    """(sweep, preset) a results directory is named for: results/paper -> ("paper", None), the cpu tables;
+    results/paper-cpu_long -> ("paper", "cpu_long"); a name whose part after its first "-" is no registered preset
+    (paper-stride2) is a name of its own."""
+    name, _, preset = Path(directory).name.partition("-")
+    return (name, preset) if preset in PRESETS else (Path(directory).name, None)
+
+
 def table_order(sweep: dict | str | Path, rows: list[dict]) -> tuple[list[str] | None, list[str] | None]:
     """(variants, tasks) for a table: the sweep definition's order (given, or the one a results directory is named
     after: results/paper or results/paper-<a registered preset> -> paper.json), then any others in order of
     appearance; (None, None) when no sweep definition has that name."""
     if not isinstance(sweep, dict):
-        name, _, preset = Path(sweep).name.partition("-")
         try:
-            sweep = load_sweep(name if preset in PRESETS else Path(sweep).name)
+            sweep = load_sweep(named_sweep(sweep)[0])
         except ConfigError:
             return None, None
     return (list(dict.fromkeys(sweep["variants"] + [r["variant"] for r in rows])),

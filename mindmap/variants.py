@@ -106,8 +106,9 @@ TASK_WARM_START_ITERATIONS = {("cpu", "cube_stacking"): (9000, 12000, 24000),
 @preset("cpu_long")
 def cpu_long(cfg):  # the cpu preset trained twice as long: 24,000 iterations (cube_stacking 48,000, as in cpu)
     # Its configs are cpu's, so every stage hash, cached stage and cube_stacking row is shared with cpu; only the
-    # schedule above differs. On mug_in_drawer's dev episodes 24,000 iterations took mindmap from 63 to 86 % over
-    # three seeds and diffuser_actor seed 0 from 12 to 34 % (results/levers-dev; docs/findings.md, section 13).
+    # schedule above differs. On the dev episodes 24,000 iterations took mug_in_drawer mindmap from 63 to 86 % over
+    # three seeds (diffuser_actor seed 0 12 to 34 %) and stick_in_bin mindmap seed 0 from 62 to 86 %
+    # (diffuser_actor 16 %) (results/levers-dev; docs/findings.md, section 13).
     return cpu(cfg)
 
 

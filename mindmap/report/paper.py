@@ -85,6 +85,11 @@ def load_sweeps(root: Path, preset: str) -> dict[str, tuple[Path, list[dict]]]:
     return loaded
 
 
+def shown(path: Path) -> Path:
+    """A runs.csv as the comparison names it, its last three parts (results/paper/runs.csv), wherever root is."""
+    return Path(*path.parts[-3:])
+
+
 def rows_for(table: PaperTable, loaded: dict) -> tuple[list[dict], list[str]]:
     """The table's own sweep rows, plus other sweeps' rows for (variant, task) cells it lacks (SUPERSEDED rows:
     for the (variant, task, seed) runs it lacks, since they stand in for seeds not yet remade); and notes."""
@@ -104,9 +109,9 @@ def rows_for(table: PaperTable, loaded: dict) -> tuple[list[dict], list[str]]:
         if sweep in SUPERSEDED and seeds:
             runs = [f"{v} × {report.task_title(t)} (seeds {' '.join(map(str, sorted(s)))})"
                     for (v, t), s in sorted(seeds.items())]
-            borrowed.append(f"runs taken from {path}: {', '.join(runs)}: {SUPERSEDED[sweep]}")
+            borrowed.append(f"runs taken from {shown(path)}: {', '.join(runs)}: {SUPERSEDED[sweep]}")
         elif seeds:
-            borrowed.append(f"cells taken from {path}: " + ", ".join(f"{v} × {report.task_title(t)}"
+            borrowed.append(f"cells taken from {shown(path)}: " + ", ".join(f"{v} × {report.task_title(t)}"
                                                                        for v, t in sorted(seeds)))
     return merged, borrowed
 
@@ -193,8 +198,7 @@ LEGEND = ("Ours: mean success over seeds ± sample std over seeds [95 % Wilson i
 def comparison_markdown(loaded: dict, previous: dict | None = None) -> str:
     """Both tables, the sources they were read from, and the legend; with `previous` (load_sweeps of the cpu
     preset), each of our cells followed by the cpu preset's mean."""
-    # the last three parts of each path (results/paper/runs.csv), as when run from the repository's root
-    sources = [f"- {sweep}: {Path(*path.parts[-3:])}" + ("" if rows else " (not found or empty)")
+    sources = [f"- {sweep}: {shown(path)}" + ("" if rows else " (not found or empty)")
                for sweep, (path, rows) in loaded.items()]
     legend = LEGEND + ("" if previous is None else f" `; {CPU_PRESET} N %`: the cell's mean at the {CPU_PRESET} "
                        f"preset (results/paper, results/ablations), the previous preset.")

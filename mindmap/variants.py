@@ -99,8 +99,7 @@ WARM_START_ITERATIONS = {"cpu": (9000,), "cpu_long": (9000, 12000)}
 # Per task, where a task needs more. cube_stacking, two pick-and-places in one episode (the expert uses 426 of
 # its 500 steps), 48,000 in all: at 12,000 and 24,000 no variant stacked a cube (0 of 150, 0 of 50), at 48,000
 # mindmap 7/50 and diffuser_actor 0/50 (results/cube_48k; docs/findings.md, section 4); every variant trains alike.
-TASK_WARM_START_ITERATIONS = {("cpu", "cube_stacking"): (9000, 12000, 24000),
-                              ("cpu_long", "cube_stacking"): (9000, 12000, 24000)}
+TASK_WARM_START_ITERATIONS = {(preset, "cube_stacking"): (9000, 12000, 24000) for preset in ("cpu", "cpu_long")}
 
 
 @preset("cpu_long")

@@ -25,6 +25,11 @@ from mindmap.variants import build_config
 PROTOCOL_SEEDS = (0, 1, 2)
 
 
+def protocol_preset(directory: Path) -> str:
+    """The preset a published directory holds: the one its name says (results/paper-cpu_long), else cpu."""
+    return named_sweep(directory)[1] or CPU_PRESET
+
+
 def protocol_config(row: dict, preset: str):
     """The config the published protocol runs for this row: the preset, trained in its warm-started stages."""
     cfg = build_config(row["task"], row["variant"], row["seed"], preset)
@@ -40,7 +45,7 @@ def _without_seed(cfg) -> dict:
 def check_rows(directory: Path) -> list[str]:
     """One line per problem found in directory/runs.csv against directory/episodes/ (the protocol: the preset its
     name says, results/paper-<preset>, else cpu)."""
-    problems, cells, preset = [], {}, named_sweep(directory)[1] or CPU_PRESET
+    problems, cells, preset = [], {}, protocol_preset(directory)
     rows = read_runs(directory / "runs.csv")
     keys = [run_key(r) for r in rows]
     if len(set(keys)) != len(keys):
@@ -119,6 +124,6 @@ def verify(directories: list[Path]) -> list[str]:
         if not (directory / "runs.csv").is_file():
             raise ConfigError(f"{directory}: no runs.csv; expected a published results directory")
         problems += check_rows(directory) + check_table(directory)
-    for root, preset in dict.fromkeys((Path(d).parent, named_sweep(d)[1] or CPU_PRESET) for d in directories):
+    for root, preset in dict.fromkeys((Path(d).parent, protocol_preset(d)) for d in directories):
         problems += check_comparison(root, preset)
     return problems

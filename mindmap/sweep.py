@@ -26,9 +26,12 @@ from mindmap.cache import stage_hash
 from mindmap.cli import add_config_arguments, add_runtime_arguments, add_warm_start_argument, entry_point, load_imports
 from mindmap.config_io import to_json
 from mindmap.errors import ConfigError
-from mindmap.sweeps.definition import load_sweep, plan_runs
+from mindmap.report import finished_keys
+from mindmap.sweeps.definition import default_out_dir, load_sweep, plan_runs
 from mindmap.sweeps.execute import collect, execute
 from mindmap.sweeps.launchers import make_launcher
+from mindmap.sweeps.progress import run_state
+from mindmap.sweeps.reuse import published_runs
 from mindmap.sweeps.warm_start import stage_schedule, training_stages
 
 
@@ -61,7 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--allow-dirty", action="store_true",
                         help="write into a published table (under the repository's results/) although tracked code "
                              "has uncommitted changes; refused without it, since its rows could not be rebuilt")
-    parser.add_argument("--dry-run", action="store_true", help="print one line per run and exit without work")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print one line per run, where it stands (finished, to copy, to run with the stages "
+                             "cached) and exit without work")
     return parser
 
 
@@ -95,12 +100,11 @@ def main(argv: list[str] | None = None) -> int:
     load_imports(args)
     sweep = load_sweep(args.sweep)
     configs = plan_runs(sweep, args.preset, args.overrides, args.tasks, args.variants, args.seeds)
-    earlier, planned = {}, []  # earlier: a run's config JSON -> its earlier training stages' config JSON, in order
-    for cfg in configs:
-        *before, last = training_stages(cfg, stage_schedule(args.warm_start, args.preset, cfg.task.name), args.cache)
-        earlier[to_json(last)] = tuple(to_json(c) for c in before)
-        planned.append(last)
-    configs = planned
+    chains = [training_stages(cfg, stage_schedule(args.warm_start, args.preset, cfg.task.name), args.cache)
+              for cfg in configs]
+    configs = [chain[-1] for chain in chains]
+    # a run's config JSON -> its earlier training stages' config JSON, in order
+    earlier = {to_json(chain[-1]): tuple(to_json(c) for c in chain[:-1]) for chain in chains}
     try:  # a bad launcher option fails here, also in a dry run, before anything is written
         launcher = make_launcher(args.launcher, jobs=args.jobs, options=args.launcher_options, cache=args.cache)
     except ValueError as err:
@@ -113,8 +117,13 @@ def main(argv: list[str] | None = None) -> int:
         if not (directory / "runs.csv").is_file():
             raise ConfigError(f"--reuse-from {directory}: no runs.csv there; expected a sweep's results directory")
     if args.dry_run:
-        for cfg in configs:
-            print(f"{cfg.task.name:15s} {cfg.variant:18s} seed={cfg.seed}  hash={stage_hash(cfg, 'eval')}")
+        out = args.out or default_out_dir(sweep["name"], args.preset, args.cache, configs[0].eval.split)
+        done, published = finished_keys(out / "runs.csv"), published_runs(args.reuse_from, out)
+        states = [run_state(chain, done, published, args.cache) for chain in chains]
+        for cfg, state in zip(configs, states):
+            print(f"{cfg.task.name:15s} {cfg.variant:18s} seed={cfg.seed}  {state:44s}  hash={stage_hash(cfg, 'eval')}")
+        counts = {s: sum(x.startswith(s) for x in states) for s in ("finished", "to copy", "to run")}
+        print(f"{out}: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
         print(f"{len(configs)} runs ({sweep['name']}, preset {args.preset})")
         return 0
     return execute(sweep, configs, args, earlier, launcher)

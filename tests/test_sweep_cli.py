@@ -16,7 +16,7 @@ def run_cli(*args):
 def test_dry_run_counts(capsys):
     assert main(["ablations", "--dry-run"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert lines[-1].startswith("24 runs") and len(lines) == 25
+    assert lines[-1].startswith("24 runs") and len(lines) == 26  # a line a run, where they stand, the count
     assert main(["paper", "--dry-run", "--preset", "smoke"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[-1].startswith("36 runs")
@@ -117,12 +117,12 @@ def test_protocol_script_is_the_cpu_sweep_for_one_run(tmp_path):
                          env=env, capture_output=True, text=True)
     assert one.returncode == 0, one.stderr
     swept = run_cli("paper", "--preset", "cpu", "--tasks", "mug_in_drawer", "--variants", "mindmap", "--seeds", "0",
-                    "--dry-run")
+                    "--dry-run", "--out", env["OUT"])
     assert one.stdout == swept.stdout and "hash=" in one.stdout
     longer = subprocess.run(["bash", str(script), "paper", "mug_in_drawer", "mindmap", "0", "--dry-run"], cwd=root,
                             env={**env, "PRESET": "cpu_long"}, capture_output=True, text=True)
     swept = run_cli("paper", "--preset", "cpu_long", "--tasks", "mug_in_drawer", "--variants", "mindmap", "--seeds",
-                    "0", "--dry-run")
+                    "0", "--dry-run", "--out", env["OUT"])
     assert longer.returncode == 0 and longer.stdout == swept.stdout != one.stdout
 
 
@@ -224,10 +224,10 @@ def test_a_sweep_with_its_cache_elsewhere_gives_the_published_rows_hashes(tmp_pa
     for cache in ("runs", str(tmp_path / "shared" / "cache"), "../elsewhere"):
         assert main(["paper", "--preset", "cpu", "--tasks", "mug_in_drawer", "cube_stacking", "--seeds", "1",
                      "--cache", cache, "--dry-run"]) == 0
-        lines = capsys.readouterr().out.splitlines()[:-1]
+        lines = capsys.readouterr().out.splitlines()[:-2]  # without where they stand and the count
         assert len(lines) == 6
         for line in lines:
-            task, variant, seed, hashed = line.split()
+            (task, variant, seed), hashed = line.split()[:3], line.split()[-1]
             assert hashed == f"hash={published[(task, variant, seed.split('=')[1])]}", (cache, line)
 
 
@@ -258,3 +258,42 @@ def test_a_published_table_refuses_dev_split_rows(tmp_path, monkeypatch, capsys)
     assert "holds test-split rows only" in capsys.readouterr().err
     assert default_out_dir("paper", "cpu", tmp_path, "dev").name == "paper-cpu-dev"
     assert default_out_dir("paper", "cpu", tmp_path).name == "paper-cpu"
+
+
+def test_dry_run_says_where_each_run_stands(tmp_path, capsys):
+    """Finished in --out, to copy from --reuse-from (only with its episodes archived), or to run with the stages
+    the cache holds: a finished demo set, trained stages, an evaluation's episodes so far."""
+    from mindmap.cache import DONE, stage_dir, stage_hash
+    from mindmap.checksums import MANIFEST
+    from mindmap.report import append_run, run_row
+    from mindmap.sweeps.warm_start import training_stages
+    from mindmap.variants import build_config, warm_start_schedule
+    cache, out, other = tmp_path / "cache", tmp_path / "out", tmp_path / "other"
+    schedule = warm_start_schedule("cpu", "mug_in_drawer")
+    chains = [training_stages(build_config("mug_in_drawer", "mindmap", seed=s), schedule, cache) for s in range(4)]
+    runs = [chain[-1] for chain in chains]
+
+    def row(cfg):
+        return run_row(cfg.task.name, cfg.variant, cfg.seed, episodes=2, successes=1, train_time_s=1.0,
+                       eval_time_s=1.0, config_hash=stage_hash(cfg, "eval"), git_commit="c")
+    append_run(out / "runs.csv", row(runs[0]))
+    append_run(other / "runs.csv", row(runs[1]))
+    (other / "episodes" / stage_dir(runs[1], cache, "eval").name).mkdir(parents=True)
+    (other / "episodes" / stage_dir(runs[1], cache, "eval").name / "episodes.csv").write_text("x")
+    append_run(other / "runs.csv", row(runs[2]))  # no episodes archived: not copied, so run
+    for stage, marker in (("demos", DONE), ("dataset", MANIFEST)):
+        stage_dir(runs[3], cache, stage).mkdir(parents=True)
+        (stage_dir(runs[3], cache, stage) / marker).write_text("{}")
+    stage_dir(chains[3][0], cache, "train").mkdir(parents=True)
+    (stage_dir(chains[3][0], cache, "train") / DONE).write_text("{}")
+    evaluation = stage_dir(runs[3], cache, "eval")
+    evaluation.mkdir(parents=True)
+    (evaluation / "episodes.csv").write_text("seed,success,steps,decisions,wall_s,failure_reason\n"
+                                             "1000000,True,10,2,1.0,\n1000001,False,500,40,9.0,not_picked\n")
+    assert main(["paper", "--dry-run", "--tasks", "mug_in_drawer", "--variants", "mindmap", "--seeds", "0", "1", "2",
+                 "3", "--cache", str(cache), "--out", str(out), "--reuse-from", str(other)]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert "finished" in lines[0] and "to copy" in lines[1]
+    assert "to run (cached: demos, dataset)  " in lines[2]  # seeds share demos and dataset, not trainings
+    assert f"to run (cached: demos, dataset, train 1/2, eval 2/{runs[3].eval.episodes})" in lines[3]
+    assert lines[-2] == f"{out}: 1 finished, 1 to copy, 2 to run" and lines[-1].startswith("4 runs")

@@ -40,17 +40,25 @@ def published_runs(sources: list[Path], out: Path) -> dict[str, tuple[dict, Path
     return found
 
 
+def reusable(cfg: ExperimentConfig, published: dict[str, tuple[dict, Path]], cache: Path) -> tuple:
+    """(row, its results directory) that `published` holds for cfg with its episodes archived, else (None, None)."""
+    row, source = published.get(stage_hash(cfg, "eval"), (None, None))
+    if row is None or not (source / "episodes" / stage_dir(cfg, cache, "eval").name / "episodes.csv").is_file():
+        return None, None
+    return row, source
+
+
 def reuse_published(todo: list[ExperimentConfig], published: dict[str, tuple[dict, Path]], out: Path,
                     cache: Path) -> list[ExperimentConfig]:
     """Copy into `out` the rows (and archived episodes) that `published` (published_runs) has for these configs;
     returns the configs still to run. Without an archive a row is not taken: no row goes without its episodes."""
     left = []
     for cfg in todo:
-        row, source = published.get(stage_hash(cfg, "eval"), (None, None))
-        name = stage_dir(cfg, cache, "eval").name
-        if row is None or not (source / "episodes" / name / "episodes.csv").is_file():
+        row, source = reusable(cfg, published, cache)
+        if row is None:
             left.append(cfg)
             continue
+        name = stage_dir(cfg, cache, "eval").name
         copy_run_files(source / "episodes" / name, out / "episodes" / name)
         append_run(out / "runs.csv", row)
         console.info(f"{cfg.task.name} {cfg.variant} seed={cfg.seed}: reused from {source} (same config hash)")

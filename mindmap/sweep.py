@@ -116,8 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     for directory in args.reuse_from:
         if not (directory / "runs.csv").is_file():
             raise ConfigError(f"--reuse-from {directory}: no runs.csv there; expected a sweep's results directory")
+    out = args.out or default_out_dir(sweep["name"], args.preset, args.cache, configs[0].eval.split)
     if args.dry_run:
-        out = args.out or default_out_dir(sweep["name"], args.preset, args.cache, configs[0].eval.split)
         done, published = finished_keys(out / "runs.csv"), published_runs(args.reuse_from, out)
         states = [run_state(chain, done, published, args.cache) for chain in chains]
         for cfg, state in zip(configs, states):
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{out}: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
         print(f"{len(configs)} runs ({sweep['name']}, preset {args.preset})")
         return 0
-    return execute(sweep, configs, args, earlier, launcher)
+    return execute(sweep, configs, args, earlier, launcher, out)
 
 
 if __name__ == "__main__":

@@ -270,13 +270,14 @@ def test_dry_run_says_where_each_run_stands(tmp_path, capsys):
     from mindmap.variants import build_config, warm_start_schedule
     cache, out, other = tmp_path / "cache", tmp_path / "out", tmp_path / "other"
     schedule = warm_start_schedule("cpu", "mug_in_drawer")
-    chains = [training_stages(build_config("mug_in_drawer", "mindmap", seed=s), schedule, cache) for s in range(4)]
+    chains = [training_stages(build_config("mug_in_drawer", "mindmap", seed=s), schedule, cache) for s in range(5)]
     runs = [chain[-1] for chain in chains]
 
     def row(cfg):
         return run_row(cfg.task.name, cfg.variant, cfg.seed, episodes=2, successes=1, train_time_s=1.0,
                        eval_time_s=1.0, config_hash=stage_hash(cfg, "eval"), git_commit="c")
     append_run(out / "runs.csv", row(runs[0]))
+    append_run(out / "runs.csv", {**row(runs[4]), "config_hash": ""})  # hashless: skipped by the sweep, so finished
     append_run(other / "runs.csv", row(runs[1]))
     (other / "episodes" / stage_dir(runs[1], cache, "eval").name).mkdir(parents=True)
     (other / "episodes" / stage_dir(runs[1], cache, "eval").name / "episodes.csv").write_text("x")
@@ -291,9 +292,10 @@ def test_dry_run_says_where_each_run_stands(tmp_path, capsys):
     (evaluation / "episodes.csv").write_text("seed,success,steps,decisions,wall_s,failure_reason\n"
                                              "1000000,True,10,2,1.0,\n1000001,False,500,40,9.0,not_picked\n")
     assert main(["paper", "--dry-run", "--tasks", "mug_in_drawer", "--variants", "mindmap", "--seeds", "0", "1", "2",
-                 "3", "--cache", str(cache), "--out", str(out), "--reuse-from", str(other)]) == 0
+                 "3", "4", "--cache", str(cache), "--out", str(out), "--reuse-from", str(other)]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert "finished" in lines[0] and "to copy" in lines[1]
     assert "to run (cached: demos, dataset)  " in lines[2]  # seeds share demos and dataset, not trainings
     assert f"to run (cached: demos, dataset, train 1/2, eval 2/{runs[3].eval.episodes})" in lines[3]
-    assert lines[-2] == f"{out}: 1 finished, 1 to copy, 2 to run" and lines[-1].startswith("4 runs")
+    assert "finished" in lines[4]
+    assert lines[-2] == f"{out}: 2 finished, 1 to copy, 2 to run" and lines[-1].startswith("5 runs")

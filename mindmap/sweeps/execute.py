@@ -15,14 +15,13 @@ from mindmap.errors import ConfigError
 from mindmap.features.dinov2 import onnx_path
 from mindmap.report import append_run, finished_keys, read_runs, write_outputs
 from mindmap.sweeps import ledger
-from mindmap.sweeps.definition import PUBLISHED_DIR, default_out_dir, table_order
+from mindmap.sweeps.definition import PUBLISHED_DIR, table_order
 from mindmap.sweeps.reuse import check_same_configs, published_runs, reuse_published
 
 
 def execute(sweep: dict, configs: list[ExperimentConfig], args,
-            earlier: dict[str, tuple[str, ...]], launcher) -> int:
+            earlier: dict[str, tuple[str, ...]], launcher, out: Path) -> int:
     commit = pipeline.loaded_commit()  # rows this process writes (failed runs included) carry the tree as it starts
-    out = args.out or default_out_dir(sweep["name"], args.preset, args.cache, configs[0].eval.split)
     into_published = PUBLISHED_DIR in Path(out).resolve().parents
     if into_published and any(c.eval.split != "test" for c in configs):
         raise ConfigError(f"--out {out} is a published table: it holds test-split rows only (eval.split=test); "

@@ -14,9 +14,11 @@ from mindmap.sweeps.reuse import reusable
 def run_state(stages: list[ExperimentConfig], done: dict, published: dict, cache: Path) -> str:
     """stages: the run's training stages, its evaluated config last; done: finished_keys of --out's runs.csv."""
     cfg = stages[-1]
-    made_with = done.get((cfg.task.name, cfg.variant, cfg.seed))
-    if made_with:
-        return "finished" if made_with == stage_hash(cfg, "eval") else f"another config's row ({made_with})"
+    key = (cfg.task.name, cfg.variant, cfg.seed)
+    if key in done:  # as the sweep skips it: a row without a hash cannot be checked (reuse.check_same_configs)
+        made_with = done[key]
+        return f"another config's row ({made_with})" if made_with and made_with != stage_hash(cfg, "eval") \
+            else "finished"
     if reusable(cfg, published, cache)[0] is not None:
         return "to copy"
     finished_marker = {"demos": DONE, "dataset": MANIFEST}  # a dataset writes its manifest last

@@ -248,6 +248,21 @@ def test_seed_difference_uses_the_seeds_as_units():
     strong = seed_difference([MUG_MINDMAP], [[(6, 50), (8, 50), (3, 50)]])  # mindmap against diffuser_actor
     assert strong["interval"][0] > 0.25 and strong["welch_p"] < 0.05
     assert seed_difference([[(5, 10)]], [[(1, 10)]])["welch_p"] is None  # one seed each: no seed-level test
+    with pytest.raises(ValueError, match=r"as many seeds in every task, got \[2, 1\]"):
+        seed_difference([[(5, 10), (6, 10)], [(1, 10)]], [[(1, 10), (2, 10)], [(3, 10), (4, 10)]])
+
+
+def test_seed_tests_leaves_out_the_average_of_a_partial_table(tmp_path, capsys):
+    tool = load_script(ROOT / "tools" / "seed_tests.py")
+    rows = [ok("cube_stacking", v, s, n) for v, n in (("mindmap", 6), ("diffuser_actor", 1)) for s in (0, 1)]
+    rows += [ok("mug_in_drawer", "mindmap", s, 8) for s in (0, 1)] + [ok("mug_in_drawer", "diffuser_actor", 0, 3)]
+    for row in rows:  # the baseline's mug cell has one seed of two: a sweep still running
+        append_run(tmp_path / "runs.csv", row)
+    assert tool.main([str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "| diffuser_actor | Cube Stacking | 1/10 / 1/10 | 6/10 / 6/10 | -50 |" in out
+    assert "| diffuser_actor | average |" not in out
+    assert "No average for diffuser_actor: its tasks' cells have different numbers of seeds." in out
 
 
 # ---------------------------------------------------------------- table.md, success.png, CLI

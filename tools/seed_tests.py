@@ -36,6 +36,7 @@ def seed_tests_markdown(result_dirs: list[Path]) -> str:
         table = aggregate(rows, *table_order(directory, rows))  # the order of its table.md, not of its rows
         lines += [f"## {directory.name}", "", "| variant | task | seeds (successes/episodes) | mindmap seeds | "
                   "difference | 95 % interval | Welch p |", "|---|---|---|---|---|---|---|"]
+        unequal = []
         for variant in [v for v in table.variants if v != BASELINE]:
             rows = []
             for task in table.tasks:
@@ -43,7 +44,11 @@ def seed_tests_markdown(result_dirs: list[Path]) -> str:
                 if ours.seed_successes and base.seed_successes:
                     rows.append((task_title(task), [ours.seed_counts()], [base.seed_counts()]))
             if len(rows) > 1:
-                rows.append(("average", [r[1][0] for r in rows], [r[2][0] for r in rows]))
+                mine_cells, base_cells = [r[1][0] for r in rows], [r[2][0] for r in rows]
+                if len({len(c) for c in mine_cells}) == 1 and len({len(c) for c in base_cells}) == 1:
+                    rows.append(("average", mine_cells, base_cells))
+                else:  # a partial table: the seed-by-seed mean over tasks needs as many seeds in every cell
+                    unequal.append(variant)
             for name, mine, theirs in rows:
                 test = seed_difference(mine, theirs)
                 lo, hi = test["interval"]
@@ -52,6 +57,8 @@ def seed_tests_markdown(result_dirs: list[Path]) -> str:
                 points = round(100 * test["difference"], 9)  # the order tasks are summed in must not tip a half point
                 lines.append(f"| {variant} | {name} | {counts} | {base_counts} | {points:+.0f} | "
                              f"{100 * lo:+.0f} to {100 * hi:+.0f} | {p_text(test['welch_p'])} |")
+        if unequal:
+            lines += ["", f"No average for {', '.join(unequal)}: its tasks' cells have different numbers of seeds."]
         lines.append("")
     return "\n".join(lines)
 

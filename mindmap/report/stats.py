@@ -60,6 +60,10 @@ def seed_difference(a: list[SeedCounts], b: list[SeedCounts], level: float = 0.9
     hierarchical bootstrap interval at `level`, and Welch's t-test (two-sided p) on the per-seed rates, averaged over
     the tasks seed by seed; the p is NaN when neither side varies over its seeds, None with fewer than two seeds."""
     from scipy.stats import ttest_ind  # scipy comes with robosuite; only this test needs it
+    for side in (a, b):
+        if len({len(cell) for cell in side}) > 1:
+            raise ValueError(f"seed_difference: an average over tasks needs as many seeds in every task, got "
+                             f"{[len(cell) for cell in side]} seeds")
     rng = np.random.default_rng(seed)
     diffs = (np.mean([bootstrap_means(c, rng) for c in a], axis=0)
              - np.mean([bootstrap_means(c, rng) for c in b], axis=0))

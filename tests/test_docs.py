@@ -1,5 +1,5 @@
 """The manual stays true to the code: the config reference is current, links resolve, the front page is short,
-results/ holds outputs only, and no file dates a finding by work period."""
+results/ holds outputs only, its sweep commands parse, and no file dates a finding by work period."""
 import re
 import subprocess
 from pathlib import Path
@@ -64,3 +64,25 @@ def test_every_script_and_module_path_the_repo_names_exists():
                if f.name != "test_docs.py"
                for path in named.findall(f.read_text(errors="ignore")) if not (ROOT / path).exists()}
     assert sorted(missing) == []
+
+
+def test_every_sweep_command_in_the_docs_parses():
+    """Each `python -m mindmap.sweep` line of a bash block in the README and docs/ is one the sweep's CLI accepts
+    (e.g. a repeatable option such as --reuse-from given two directories after one flag)."""
+    import shlex
+
+    from mindmap.sweep import build_collect_parser, build_parser
+    bad = []
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for block in re.findall(r"```bash\n(.*?)```", doc.read_text(), flags=re.S):
+            for line in block.replace("\\\n", " ").splitlines():
+                words = shlex.split(line, comments=True)
+                if words[:3] != ["python", "-m", "mindmap.sweep"]:
+                    continue
+                collect = words[3:4] == ["collect"]
+                parser = build_collect_parser() if collect else build_parser()
+                try:
+                    parser.parse_args(words[4:] if collect else words[3:])
+                except SystemExit:
+                    bad.append(f"{doc.name}: {line.strip()}")
+    assert bad == []

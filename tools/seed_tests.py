@@ -12,7 +12,7 @@ from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
 from mindmap.report import aggregate, read_runs, task_title
-from mindmap.report.stats import seed_difference
+from mindmap.report.stats import same_seed_counts, seed_difference
 from mindmap.sweeps.definition import table_order
 
 BASELINE = "mindmap"
@@ -45,9 +45,9 @@ def seed_tests_markdown(result_dirs: list[Path]) -> str:
                     rows.append((task_title(task), [ours.seed_counts()], [base.seed_counts()]))
             if len(rows) > 1:
                 mine_cells, base_cells = [r[1][0] for r in rows], [r[2][0] for r in rows]
-                if len({len(c) for c in mine_cells}) == 1 and len({len(c) for c in base_cells}) == 1:
+                if same_seed_counts(mine_cells) and same_seed_counts(base_cells):
                     rows.append(("average", mine_cells, base_cells))
-                else:  # a partial table: the seed-by-seed mean over tasks needs as many seeds in every cell
+                else:  # a partial table, still being run
                     unequal.append(variant)
             for name, mine, theirs in rows:
                 test = seed_difference(mine, theirs)

@@ -54,6 +54,11 @@ def seed_interval(cells: list[SeedCounts], level: float = 0.95, seed: int = 0) -
     return float(lo), float(hi)
 
 
+def same_seed_counts(cells: list[SeedCounts]) -> bool:
+    """Whether every cell has as many seeds: an average over tasks, seed by seed, needs it."""
+    return len({len(cell) for cell in cells}) <= 1
+
+
 def seed_difference(a: list[SeedCounts], b: list[SeedCounts], level: float = 0.95, seed: int = 0) -> dict:
     """Is a's success different from b's, with training seeds as the units? a and b: one SeedCounts per task (one
     task: a cell; several: their average, the mean of task means). Returns the difference of the means, its
@@ -61,7 +66,7 @@ def seed_difference(a: list[SeedCounts], b: list[SeedCounts], level: float = 0.9
     the tasks seed by seed; the p is NaN when neither side varies over its seeds, None with fewer than two seeds."""
     from scipy.stats import ttest_ind  # scipy comes with robosuite; only this test needs it
     for side in (a, b):
-        if len({len(cell) for cell in side}) > 1:
+        if not same_seed_counts(side):
             raise ValueError(f"seed_difference: an average over tasks needs as many seeds in every task, got "
                              f"{[len(cell) for cell in side]} seeds")
     rng = np.random.default_rng(seed)

@@ -4,21 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mindmap.cache import DONE, stage_dir, stage_hash
+from mindmap.cache import DONE, stage_dir
 from mindmap.checksums import MANIFEST
 from mindmap.config import ExperimentConfig
 from mindmap.stages.evaluate import read_episodes_csv
-from mindmap.sweeps.reuse import reusable
+from mindmap.sweeps.reuse import other_config_hash, reusable
 
 
 def run_state(stages: list[ExperimentConfig], done: dict, published: dict, cache: Path) -> str:
     """stages: the run's training stages, its evaluated config last; done: finished_keys of --out's runs.csv."""
     cfg = stages[-1]
-    key = (cfg.task.name, cfg.variant, cfg.seed)
-    if key in done:  # as the sweep skips it: a row without a hash cannot be checked (reuse.check_same_configs)
-        made_with = done[key]
-        return f"another config's row ({made_with})" if made_with and made_with != stage_hash(cfg, "eval") \
-            else "finished"
+    if (cfg.task.name, cfg.variant, cfg.seed) in done:  # the sweep skips it, hashless or not
+        made_with = other_config_hash(cfg, done)
+        return f"another config's row ({made_with})" if made_with else "finished"
     if reusable(cfg, published, cache)[0] is not None:
         return "to copy"
     finished_marker = {"demos": DONE, "dataset": MANIFEST}  # a dataset writes its manifest last

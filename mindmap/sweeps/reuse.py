@@ -11,12 +11,19 @@ from mindmap.pipeline import copy_run_files
 from mindmap.report.store import append_run, read_runs
 
 
+def other_config_hash(cfg: ExperimentConfig, done: dict) -> str:
+    """The config hash of cfg's finished row when another config made it, else "" (none, the same config, or a
+    row without a hash, which cannot be checked); done: finished_keys of a runs.csv."""
+    made_with = done.get((cfg.task.name, cfg.variant, cfg.seed))
+    return made_with if made_with and made_with != stage_hash(cfg, "eval") else ""
+
+
 def check_same_configs(configs: list[ExperimentConfig], done: dict, csv_path: Path) -> None:
     """A finished row counts only for the config that made it: after a preset or --set change, skipping it
-    would put another config's number in the table (rows without a hash cannot be checked)."""
+    would put another config's number in the table."""
     for cfg in configs:
-        made_with = done.get((cfg.task.name, cfg.variant, cfg.seed))
-        if made_with and made_with != stage_hash(cfg, "eval"):
+        made_with = other_config_hash(cfg, done)
+        if made_with:
             raise ConfigError(f"{csv_path} already has {cfg.task.name} {cfg.variant} seed={cfg.seed} from another "
                               f"config (hash {made_with}, this one {stage_hash(cfg, 'eval')}): pass --out for a new "
                               "results directory, or move that row aside to rerun it here")

@@ -263,6 +263,13 @@ def test_seed_tests_leaves_out_the_average_of_a_partial_table(tmp_path, capsys):
     assert "| diffuser_actor | Cube Stacking | 1/10 / 1/10 | 6/10 / 6/10 | -50 |" in out
     assert "| diffuser_actor | average |" not in out
     assert "No average for diffuser_actor: its tasks' cells have different numbers of seeds." in out
+    (tmp_path / "runs.csv").unlink()
+    tasks = ("cube_stacking", "mug_in_drawer", "drill_in_box")
+    for row in [ok(t, v, s, 5) for t in tasks for v in ("mindmap", "recon_only") for s in (0, 1)
+                if (t, v) != ("drill_in_box", "recon_only")]:  # recon_only without its drill cell
+        append_run(tmp_path / "runs.csv", row)
+    assert tool.main([str(tmp_path)]) == 0
+    assert "| recon_only | average (2/3 tasks) |" in capsys.readouterr().out
 
 
 # ---------------------------------------------------------------- table.md, success.png, CLI

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from mindmap.atomic import atomic_write_text
-from mindmap.report import aggregate, read_runs, task_title
+from mindmap.report import aggregate, partial_note, read_runs, task_title
 from mindmap.report.stats import same_seed_counts, seed_difference
 from mindmap.sweeps.definition import table_order
 
@@ -45,9 +45,8 @@ def seed_tests_markdown(result_dirs: list[Path]) -> str:
                     rows.append((task_title(task), [ours.seed_counts()], [base.seed_counts()]))
             if len(rows) > 1:
                 mine_cells, base_cells = [r[1][0] for r in rows], [r[2][0] for r in rows]
-                partial = "" if len(rows) == len(table.tasks) else f" ({len(rows)}/{len(table.tasks)} tasks)"
                 if same_seed_counts(mine_cells) and same_seed_counts(base_cells):
-                    rows.append((f"average{partial}", mine_cells, base_cells))
+                    rows.append(("average" + partial_note(len(rows), len(table.tasks)), mine_cells, base_cells))
                 else:  # a partial table, still being run
                     unequal.append(variant)
             for name, mine, theirs in rows:

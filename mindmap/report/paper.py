@@ -168,8 +168,7 @@ def _missing_cells(ours: report.Table, variant: str, tasks: tuple[str, ...]) -> 
 
 
 def _our_average(ours: report.Table, ours_humanoid: report.Table | None, variant: str, n_tasks: int) -> str:
-    covered = ours.average_tasks[variant]
-    text = report.format_cell(ours.average[variant], f" ({covered}/{n_tasks} tasks)" if 0 < covered < n_tasks else "")
+    text = report.format_cell(ours.average[variant], report.partial_note(ours.average_tasks[variant], n_tasks))
     if ours_humanoid is not None and ours_humanoid.average[variant].has_data:
         text += f" (humanoid {report.percent(ours_humanoid.average[variant].mean)} %)"
     return text

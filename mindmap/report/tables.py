@@ -136,6 +136,11 @@ def percent(x: float) -> str:
     return f"{100 * x:.0f}"
 
 
+def partial_note(covered: int, n_tasks: int) -> str:
+    """' (k/n tasks)' after an average over some but not all of a table's tasks; '' otherwise."""
+    return f" ({covered}/{n_tasks} tasks)" if 0 < covered < n_tasks else ""
+
+
 def format_cell(cell: Cell, note: str = "") -> str:
     """`47 % ± 5 [38-56] {30-62}`: mean ± sample std over seeds [Wilson 95 % on pooled episodes] {hierarchical
     bootstrap 95 % over seeds, then episodes}; `–` when no data."""
@@ -163,9 +168,7 @@ def table_markdown(rows: list[dict], variants: list[str] | None = None, tasks: l
     lines += ["| variant | average | " + " | ".join(task_title(t) for t in table.tasks) + " |",
               "|---" * (len(table.tasks) + 2) + "|"]
     for variant in table.variants:
-        partial = 0 < table.average_tasks[variant] < len(table.tasks)
-        note = f" ({table.average_tasks[variant]}/{len(table.tasks)} tasks)" if partial else ""
-        cells = [format_cell(table.average[variant], note)]
+        cells = [format_cell(table.average[variant], partial_note(table.average_tasks[variant], len(table.tasks)))]
         cells += [format_cell(table.cells[(variant, t)]) for t in table.tasks]
         lines.append(f"| {variant} | " + " | ".join(cells) + " |")
     lines += ["", _legend(table)]

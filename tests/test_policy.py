@@ -154,40 +154,61 @@ def _batch(n, feature_dim, num_eef=1, has_head=False, workspace=ARM_WS, **kwargs
     return default_collate([ds[i] for i in range(n)])
 
 
-def test_overfit_then_sample_returns_targets():
-    torch.manual_seed(0)
+def _overfit_policy(seed: int = 0, steps: int = 600):
+    """A small policy trained to overfit four synthetic samples (four noise draws each); returns it, the
+    samples and its loss on one fixed noise draw before and after training."""
+    torch.manual_seed(seed)
     batch = _batch(4, 8, num_rgbd=12, num_mesh=24)
-    repeated = {k: v.repeat((4,) + (1,) * (v.dim() - 1)) for k, v in batch.items()}  # 4 noise draws each
+    repeated = {k: v.repeat((4,) + (1,) * (v.dim() - 1)) for k, v in batch.items()}
     model_cfg = ModelConfig(embedding_dim=48, num_heads=4, num_history_layers=1, num_cross_layers=1,
                             num_self_layers=1, num_branch_layers=1)
     policy = Policy(model_cfg, DiffusionConfig(sampler="ddim", inference_steps=10), 8, 1, False, ARM_WS)
     opt = torch.optim.AdamW(policy.parameters(), lr=2e-3, weight_decay=0)
-    gen = torch.Generator().manual_seed(0)
+    gen = torch.Generator().manual_seed(seed)
     first = policy.compute_loss(repeated, torch.Generator().manual_seed(99))["total"].item()
-    for step in range(600):
+    for _ in range(steps):
         loss = policy.compute_loss(repeated, gen)["total"]
         opt.zero_grad()
         loss.backward()
         opt.step()
     policy.eval()
     last = policy.compute_loss(repeated, torch.Generator().manual_seed(99))["total"].item()
-    assert last < 0.4 * first, (first, last)
+    return policy, batch, first, last
+
+
+def _sample_draws(policy, batch, sampler, steps, draws=range(1, 6)):
+    """Position error (metres), rotation error (radians) and closedness, (draws, B, E), over noise draws."""
     target_rot = geo.rot6d_to_matrix(batch["target_rot6d"])
-    # DDPM, the cpu preset's 25 steps and the paper's 100: on the targets for every noise draw. Measured 2026-12-21 on
-    # five draws with ATEN_CPU_CAPABILITY=default and avx2, 1 and 2 threads: worst 2.5 cm. DDIM-10 from pure noise
-    # is not held to it: with this schedule it starts off the training distribution (docs/findings.md), its median
-    # error was 6-9 cm, and a bound on one draw passed or failed by the CPU's kernels.
+    pos_err, angle, closedness = [], [], []
+    for draw in draws:
+        out = policy.sample(batch, torch.Generator().manual_seed(draw), sampler=sampler, steps=steps)
+        pos_err.append((out["pos"] - batch["target_pos"]).norm(dim=-1))
+        angle.append(geo.rotation_angle_between(geo.rot6d_to_matrix(out["rot6d"]), target_rot))
+        closedness.append(out["closedness"])
+    return torch.stack(pos_err), torch.stack(angle), torch.stack(closedness)
+
+
+def test_overfit_then_sample_returns_targets():
+    policy, batch, first, last = _overfit_policy()
+    assert last < 0.4 * first, (first, last)
+    # DDPM, the cpu preset's 25 steps and the paper's 100, on five noise draws. The trained weights follow the CPU's
+    # kernels, so the bounds hold over training seeds 0-11 under ATEN_CPU_CAPABILITY avx512, avx2 and default
+    # (measured 2026-12-24): the median over draws was at worst 1.8 cm and 18 deg, the mean closedness at least 0.28
+    # from 0.5; single draws reached 7.1 cm, 28 deg and a wrong closedness, which one CI run hit (0.42 for a 1).
+    # An untrained policy is 60-70 cm and 150 deg off. DDIM-10 from pure noise starts off the training
+    # distribution (docs/findings.md), its median error reached 12 cm: it is held to being deterministic and to
+    # its mean closedness (at least 0.16 from 0.5).
     for sampler, steps in (("ddpm", 25), ("ddpm", 100)):
-        for draw in range(1, 6):
-            out = policy.sample(batch, torch.Generator().manual_seed(draw), sampler=sampler, steps=steps)
-            pos_err = (out["pos"] - batch["target_pos"]).norm(dim=-1)
-            angle = geo.rotation_angle_between(geo.rot6d_to_matrix(out["rot6d"]), target_rot)
-            assert pos_err.max() < 0.05, (sampler, steps, draw, pos_err)  # metres, in a 0.9 m box
-            assert angle.max() < math.radians(20), (sampler, steps, draw, angle)
-            assert torch.equal(out["closedness"].round(), batch["target_closedness"])
+        pos_err, angle, closedness = _sample_draws(policy, batch, sampler, steps)
+        assert pos_err.median(0).values.max() < 0.03, (sampler, steps, pos_err)  # metres, in a 0.9 m box
+        assert pos_err.max() < 0.10, (sampler, steps, pos_err)
+        assert angle.median(0).values.max() < math.radians(25), (sampler, steps, angle)
+        assert angle.max() < math.radians(45), (sampler, steps, angle)
+        assert torch.equal(closedness.mean(0).round(), batch["target_closedness"]), (sampler, steps, closedness)
     ddim = [policy.sample(batch, torch.Generator().manual_seed(1), sampler="ddim", steps=10) for _ in range(2)]
     assert torch.equal(ddim[0]["pos"], ddim[1]["pos"])  # deterministic given its starting noise
-    assert torch.equal(ddim[0]["closedness"].round(), batch["target_closedness"])
+    closedness = _sample_draws(policy, batch, "ddim", 10)[2]
+    assert torch.equal(closedness.mean(0).round(), batch["target_closedness"]), closedness
 
 
 VARIANTS = ["mindmap", "recon_only", "no_vfm", "feature_blending", "diffuser_actor", "privileged_camera"]

@@ -154,7 +154,7 @@ def _batch(n, feature_dim, num_eef=1, has_head=False, workspace=ARM_WS, **kwargs
     return default_collate([ds[i] for i in range(n)])
 
 
-def _overfit_policy(seed: int = 0, steps: int = 600):
+def _overfit_policy(seed: int = 0):
     """A small policy trained to overfit four synthetic samples (four noise draws each); returns it, the
     samples and its loss on one fixed noise draw before and after training."""
     torch.manual_seed(seed)
@@ -166,7 +166,7 @@ def _overfit_policy(seed: int = 0, steps: int = 600):
     opt = torch.optim.AdamW(policy.parameters(), lr=2e-3, weight_decay=0)
     gen = torch.Generator().manual_seed(seed)
     first = policy.compute_loss(repeated, torch.Generator().manual_seed(99))["total"].item()
-    for _ in range(steps):
+    for _ in range(600):
         loss = policy.compute_loss(repeated, gen)["total"]
         opt.zero_grad()
         loss.backward()
